@@ -1,0 +1,226 @@
+"""WGS-84 geodesy: geodetic <-> ECEF <-> local east-north-up, and look angles.
+
+Conventions
+-----------
+* Arrays are ``(..., 3)`` with the coordinate on the last axis and broadcast over the
+  leading axes (receivers x sources x candidates).
+* Geodetic coordinates are ``lla_deg``: latitude [deg], longitude [deg], height above the
+  WGS-84 ellipsoid [m] (named ``lla`` although the last entry is metres).
+* ECEF is WGS-84 Earth-centred Earth-fixed [m]; ENU is the local east-north-up frame of a
+  geodetic origin (geodetic, not geocentric, latitude) [m].
+* Azimuth is clockwise from true north in [0, 360) deg; elevation is from the local
+  horizontal plane in [-90, 90] deg.
+
+References
+----------
+.. [1] NIMA TR8350.2, "Department of Defense World Geodetic System 1984", 3rd ed., 2000.
+.. [2] T. Takasu, RTKLIB ``rtkcmn.c``: ``pos2ecef``, ``ecef2pos``, ``xyz2enu``, ``satazel``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan.constants import WGS84_A_M, WGS84_E2
+
+__all__ = [
+    "lla_to_ecef",
+    "ecef_to_lla",
+    "enu_rotation",
+    "ecef_to_enu",
+    "enu_to_ecef",
+    "lla_to_enu",
+    "enu_to_lla",
+    "look_angles",
+    "enu_look_angles",
+]
+
+
+def lla_to_ecef(lla_deg: ArrayLike) -> NDArray[np.float64]:
+    """Convert geodetic coordinates to ECEF.
+
+    Parameters
+    ----------
+    lla_deg : (..., 3) float
+        Latitude [deg], longitude [deg], ellipsoidal height [m].
+
+    Returns
+    -------
+    (..., 3) float
+        ECEF position [m].
+    """
+    lla = np.asarray(lla_deg, dtype=float)
+    lat = np.radians(lla[..., 0])
+    lon = np.radians(lla[..., 1])
+    h = lla[..., 2]
+    sin_lat = np.sin(lat)
+    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_lat**2)
+    x = (n + h) * np.cos(lat) * np.cos(lon)
+    y = (n + h) * np.cos(lat) * np.sin(lon)
+    z = (n * (1.0 - WGS84_E2) + h) * sin_lat
+    return np.stack([x, y, z], axis=-1)
+
+
+def ecef_to_lla(ecef_m: ArrayLike) -> NDArray[np.float64]:
+    """Convert ECEF positions to geodetic coordinates.
+
+    Uses the fixed-point iteration of RTKLIB ``ecef2pos`` [2]_, run to convergence
+    (better than 1e-9 m in height anywhere outside the Earth's core).
+
+    Parameters
+    ----------
+    ecef_m : (..., 3) float
+        ECEF position [m].
+
+    Returns
+    -------
+    (..., 3) float
+        Latitude [deg], longitude [deg], ellipsoidal height [m].
+    """
+    p = np.asarray(ecef_m, dtype=float)
+    x, y, z0 = p[..., 0], p[..., 1], p[..., 2]
+    r2 = x**2 + y**2
+    z = z0.copy() if isinstance(z0, np.ndarray) else np.array(z0, dtype=float)
+    v = np.full_like(z, WGS84_A_M)
+    for _ in range(40):
+        sin_p = z / np.sqrt(r2 + z**2)
+        v = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_p**2)
+        z_next = z0 + v * WGS84_E2 * sin_p
+        done = np.all(np.abs(z_next - z) < 1e-6)
+        z = z_next
+        if done:
+            break
+    lat = np.arctan2(z, np.sqrt(r2))
+    lon = np.arctan2(y, x)
+    h = np.sqrt(r2 + z**2) - v
+    return np.stack([np.degrees(lat), np.degrees(lon), h], axis=-1)
+
+
+def enu_rotation(lat_deg: ArrayLike, lon_deg: ArrayLike) -> NDArray[np.float64]:
+    """Rotation matrix from ECEF to local ENU axes at a geodetic position.
+
+    Parameters
+    ----------
+    lat_deg, lon_deg : (...) float
+        Geodetic latitude and longitude of the frame origin [deg].
+
+    Returns
+    -------
+    (..., 3, 3) float
+        ``R`` with ``enu = R @ (ecef - ecef_origin)``; rows are the east, north and up unit
+        vectors in ECEF.
+    """
+    lat = np.radians(np.asarray(lat_deg, dtype=float))
+    lon = np.radians(np.asarray(lon_deg, dtype=float))
+    sl, cl = np.sin(lat), np.cos(lat)
+    so, co = np.sin(lon), np.cos(lon)
+    zero = np.zeros_like(sl)
+    east = np.stack([-so, co, zero], axis=-1)
+    north = np.stack([-sl * co, -sl * so, cl], axis=-1)
+    up = np.stack([cl * co, cl * so, sl], axis=-1)
+    return np.stack([east, north, up], axis=-2)
+
+
+def ecef_to_enu(ecef_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float64]:
+    """Express ECEF positions in the ENU frame of a geodetic origin.
+
+    Parameters
+    ----------
+    ecef_m : (..., 3) float
+        ECEF positions [m].
+    origin_lla_deg : (3,) float
+        Frame origin: latitude [deg], longitude [deg], height [m].
+
+    Returns
+    -------
+    (..., 3) float
+        East, north, up [m].
+    """
+    origin = np.asarray(origin_lla_deg, dtype=float)
+    rot = enu_rotation(origin[0], origin[1])
+    d = np.asarray(ecef_m, dtype=float) - lla_to_ecef(origin)
+    return d @ rot.T
+
+
+def enu_to_ecef(enu_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of :func:`ecef_to_enu`.
+
+    Parameters
+    ----------
+    enu_m : (..., 3) float
+        East, north, up [m] in the frame of ``origin_lla_deg``.
+    origin_lla_deg : (3,) float
+        Frame origin: latitude [deg], longitude [deg], height [m].
+
+    Returns
+    -------
+    (..., 3) float
+        ECEF positions [m].
+    """
+    origin = np.asarray(origin_lla_deg, dtype=float)
+    rot = enu_rotation(origin[0], origin[1])
+    return np.asarray(enu_m, dtype=float) @ rot + lla_to_ecef(origin)
+
+
+def lla_to_enu(lla_deg: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float64]:
+    """Geodetic coordinates to ENU about ``origin_lla_deg`` [m]."""
+    return ecef_to_enu(lla_to_ecef(lla_deg), origin_lla_deg)
+
+
+def enu_to_lla(enu_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float64]:
+    """ENU about ``origin_lla_deg`` [m] to geodetic coordinates (deg, deg, m)."""
+    return ecef_to_lla(enu_to_ecef(enu_m, origin_lla_deg))
+
+
+def _angles_from_enu(d_enu: NDArray[np.float64]) -> NDArray[np.float64]:
+    e, n, u = d_enu[..., 0], d_enu[..., 1], d_enu[..., 2]
+    horizontal2 = e**2 + n**2
+    rng = np.sqrt(horizontal2 + u**2)
+    # RTKLIB convention: azimuth 0 when the source is (numerically) at the zenith.
+    az = np.where(horizontal2 < 1e-12, 0.0, np.degrees(np.arctan2(e, n)) % 360.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        el = np.degrees(np.arcsin(np.clip(u / rng, -1.0, 1.0)))
+    return np.stack([az, el, rng], axis=-1)
+
+
+def look_angles(rx_ecef_m: ArrayLike, src_ecef_m: ArrayLike) -> NDArray[np.float64]:
+    """Azimuth, elevation and range of sources as seen from receivers.
+
+    Each receiver uses its own geodetic up (not the region centre's).
+
+    Parameters
+    ----------
+    rx_ecef_m : (N, 3) float
+        Receiver ECEF positions [m].
+    src_ecef_m : (M, 3) float
+        Source (satellite or HAPS) ECEF positions [m].
+
+    Returns
+    -------
+    (N, M, 3) float
+        Azimuth [deg], elevation [deg], range [m].
+    """
+    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))
+    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))
+    rx_lla = ecef_to_lla(rx)
+    rot = enu_rotation(rx_lla[:, 0], rx_lla[:, 1])  # (N, 3, 3)
+    d = src[None, :, :] - rx[:, None, :]  # (N, M, 3)
+    d_enu = np.einsum("nij,nmj->nmi", rot, d)
+    return _angles_from_enu(d_enu)
+
+
+def enu_look_angles(d_enu_m: ArrayLike) -> NDArray[np.float64]:
+    """Azimuth, elevation and range of ENU displacement vectors.
+
+    Parameters
+    ----------
+    d_enu_m : (..., 3) float
+        Source minus receiver in one ENU frame [m].
+
+    Returns
+    -------
+    (..., 3) float
+        Azimuth [deg], elevation [deg], range [m] in that frame.
+    """
+    return _angles_from_enu(np.asarray(d_enu_m, dtype=float))
