@@ -178,7 +178,8 @@ def _angles_from_enu(d_enu: NDArray[np.float64]) -> NDArray[np.float64]:
     horizontal2 = e**2 + n**2
     rng = np.sqrt(horizontal2 + u**2)
     # RTKLIB convention: azimuth 0 when the source is (numerically) at the zenith.
-    az = np.where(horizontal2 < 1e-12, 0.0, np.degrees(np.arctan2(e, n)) % 360.0)
+    az = np.degrees(np.arctan2(e, n)) % 360.0
+    az = np.where((horizontal2 < 1e-12) | (az >= 360.0), 0.0, az)  # -0.0 % 360 can round to 360
     with np.errstate(invalid="ignore", divide="ignore"):
         el = np.degrees(np.arcsin(np.clip(u / rng, -1.0, 1.0)))
     return np.stack([az, el, rng], axis=-1)

@@ -1,0 +1,89 @@
+"""3D CRLB closed form against independent computations (gnss.md §1.3)."""
+
+import numpy as np
+import pytest
+
+from hapsplan import crlb_3d_m
+from hapsplan.crlb import crlb_3d_from_sums, fisher_matrix, fisher_sums
+
+
+def unit(az_deg, el_deg):
+    az, el = np.radians(az_deg), np.radians(el_deg)
+    return np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], -1)
+
+
+def pdop_by_inverse(u):
+    """Independent PDOP: invert the unweighted normal matrix with +u rows (RTKLIB sign)."""
+    h = np.column_stack([u, np.ones(len(u))])
+    q = np.linalg.inv(h.T @ h)
+    return np.sqrt(np.trace(q[:3, :3]))
+
+
+def test_gnss_lib_py_dop_vector():
+    u = unit(np.array([0, 90, 180, 270, 360.0]), np.array([0, 0, 45, 45, 90.0]))
+    expected_pdop = 0.5 * np.sqrt(77 / 3)
+    assert crlb_3d_m(u, np.ones(5)) == pytest.approx(expected_pdop, rel=1e-12)
+    assert pdop_by_inverse(u) == pytest.approx(expected_pdop, rel=1e-12)
+
+
+def test_octahedron_reaches_the_lower_bound():
+    u = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+    assert crlb_3d_m(u, np.ones(6)) == pytest.approx(np.sqrt(9 / 6), rel=1e-12)
+
+
+@pytest.mark.parametrize("sigma_m", [7.0, 10.0, 21.1825])
+def test_equal_sigma_all_los_is_sigma_times_pdop(sigma_m):
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        k = rng.integers(4, 14)
+        u = unit(rng.uniform(0, 360, k), rng.uniform(10, 90, k))
+        assert crlb_3d_m(u, np.full(k, sigma_m**-2)) == pytest.approx(
+            sigma_m * pdop_by_inverse(u), rel=1e-9
+        )
+
+
+def test_weighted_against_numpy_inverse_batched():
+    rng = np.random.default_rng(4)
+    u = unit(rng.uniform(0, 360, (30, 20, 12)), rng.uniform(5, 90, (30, 20, 12)))
+    psi = rng.choice([0.01, 0.0022286726, 0.0204, 0.0046784549], size=(30, 20, 12))
+    fim = fisher_matrix(u, psi)
+    ref = np.sqrt(np.trace(np.linalg.inv(fim)[..., :3, :3], axis1=-2, axis2=-1))
+    np.testing.assert_allclose(crlb_3d_m(u, psi), ref, rtol=1e-9)
+
+
+def test_lower_bound_three_over_sqrt_sum_psi():
+    rng = np.random.default_rng(5)
+    u = unit(rng.uniform(0, 360, (2000, 9)), rng.uniform(10, 90, (2000, 9)))
+    psi = rng.uniform(0.001, 0.03, (2000, 9))
+    assert np.all(crlb_3d_m(u, psi) >= 3 / np.sqrt(psi.sum(-1)) * (1 - 1e-12))
+
+
+def test_sign_of_h_and_rotation_do_not_matter():
+    rng = np.random.default_rng(6)
+    u = unit(rng.uniform(0, 360, 8), rng.uniform(10, 90, 8))
+    psi = rng.uniform(0.002, 0.02, 8)
+    # flipping all u is the reparametrisation diag(-1,-1,-1,1)
+    assert crlb_3d_m(-u, psi) == pytest.approx(crlb_3d_m(u, psi), rel=1e-12)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    assert crlb_3d_m(u @ q.T, psi) == pytest.approx(crlb_3d_m(u, psi), rel=1e-10)
+
+
+def test_unobservable_is_inf():
+    u = unit(np.array([0, 120, 240.0]), np.array([30, 30, 30.0]))
+    assert np.isinf(crlb_3d_m(u, np.full(3, 0.01)))  # three links
+    u4 = unit(np.array([0, 90, 180, 270.0]), np.array([20, 20, 20, 20.0]))
+    # four links but the fourth carries no information
+    assert np.isinf(crlb_3d_m(u4, np.array([0.01, 0.01, 0.01, 0.0])))
+    # four links on one cone around the zenith: height and clock are inseparable
+    assert np.isinf(crlb_3d_m(u4, np.full(4, 0.01)))
+    # all sources in one direction
+    same = np.repeat(unit(np.array([10.0]), np.array([40.0])), 6, axis=0)
+    assert np.isinf(crlb_3d_m(same, np.full(6, 0.01)))
+
+
+def test_sums_add_like_link_sets():
+    rng = np.random.default_rng(8)
+    u = unit(rng.uniform(0, 360, 10), rng.uniform(10, 90, 10))
+    psi = rng.uniform(0.002, 0.02, 10)
+    total = fisher_sums(u[:6], psi[:6]) + fisher_sums(u[6:], psi[6:])
+    assert crlb_3d_from_sums(total, 10) == pytest.approx(crlb_3d_m(u, psi), rel=1e-12)
