@@ -1,0 +1,256 @@
+"""The ``hapsplan`` command line: a thin layer over the Python API.
+
+Bad input (files, values, configuration keys) ends with one sentence on stderr and exit
+status 2; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+def _haps_arg(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--haps takes LAT,LON,ALT_M (degrees, degrees, metres), got {text!r}"
+        ) from None
+    return lat, lon, alt
+
+
+def _load_run_config(args: argparse.Namespace):
+    from hapsplan.config import RunConfig, load_config, parse_config
+
+    config = load_config(args.config) if args.config else RunConfig()
+    overrides = {}
+    if getattr(args, "receivers", None) is not None:
+        overrides[("receivers", "count")] = args.receivers
+    if getattr(args, "seed", None) is not None:
+        overrides[("optimizer", "seed")] = args.seed
+    if getattr(args, "population", None) is not None:
+        overrides[("optimizer", "population")] = args.population
+    if getattr(args, "generations", None) is not None:
+        overrides[("optimizer", "generations")] = args.generations
+    if getattr(args, "preset", None) is not None:
+        overrides[("optimizer", "preset")] = args.preset
+    if getattr(args, "out", None) is not None:
+        overrides[("output", "dir")] = str(args.out)
+    if not overrides:
+        return config, {}
+    data = config.model_dump(mode="json", exclude_none=True)
+    for (section, key), value in overrides.items():
+        data.setdefault(section, {})[key] = value
+    where = f"{args.config} with command-line overrides" if args.config else "command line"
+    return parse_config(data, where=where), {f"{s}.{k}": v for (s, k), v in overrides.items()}
+
+
+def _cmd_config(args: argparse.Namespace) -> int:
+    from hapsplan.config import RunConfig, to_commented_toml
+
+    sys.stdout.write(to_commented_toml(RunConfig()))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hapsplan.scenario import Scenario
+
+    config, _ = _load_run_config(args)
+    scenario = Scenario.from_config(config)
+    sat_only = scenario.satellite_only_crlb_m
+    result = {
+        "epoch_utc": scenario.epochs_utc[0].isoformat().replace("+00:00", "Z"),
+        "epochs_utc": [e.isoformat().replace("+00:00", "Z") for e in scenario.epochs_utc],
+        "city": scenario.provenance.get("city"),
+        "orbits": scenario.provenance.get("orbits"),
+        "constellation": scenario.provenance.get("systems"),
+        "region_center_lla": [float(v) for v in scenario.region.center_lla],
+        "receivers": scenario.n_receivers,
+        "receivers_source": scenario.provenance.get("receivers"),
+        "elevation_mask_deg": scenario.elevation_mask_deg,
+        "los_share": scenario.satellite_los_share(),
+        "satellite_links": int(sum(lk["visible"].sum() for lk in scenario.satellite_links)),
+        "satellite_only_mean_crlb_m": float(np.mean(sat_only)),
+        "satellite_only_unobservable_receivers": int(np.count_nonzero(~np.isfinite(sat_only))),
+        "satellites": scenario.region_center_satellites(),
+    }
+    if args.haps:
+        with_haps = scenario.crlb_m(np.asarray(args.haps, dtype=float))
+        result["haps"] = [
+            {"lat_deg": lat, "lon_deg": lon, "alt_m": alt} for lat, lon, alt in args.haps
+        ]
+        result["with_haps_mean_crlb_m"] = float(np.mean(with_haps))
+        result["with_haps_unobservable_receivers"] = int(np.count_nonzero(~np.isfinite(with_haps)))
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    lat, lon, h = result["region_center_lla"]
+    lines = [
+        f"city           {result['city']}",
+        f"epoch (UTC)    {result['epoch_utc']}"
+        + (f"  (+{len(result['epochs_utc']) - 1} more)" if len(result["epochs_utc"]) > 1 else ""),
+        f"orbits         {result['orbits']}  systems {', '.join(result['constellation'])}",
+        f"receivers      {result['receivers']}  ({result['receivers_source']})",
+        f"region centre  {lat:.6f} deg, {lon:.6f} deg, {h:.1f} m",
+        f"mask           {result['elevation_mask_deg']:g} deg",
+        f"satellites     {len(result['satellites'])} above the mask from the region centre:",
+    ]
+    lines += [
+        f"  {s['name']:<28} az {s['az_deg']:6.1f} deg  el {s['el_deg']:5.1f} deg"
+        for s in result["satellites"]
+    ]
+    lines += [
+        f"LOS share      {100 * result['los_share']:.1f} % of {result['satellite_links']} "
+        "receiver-satellite links above the mask",
+        f"satellite-only mean 3D CRLB  {result['satellite_only_mean_crlb_m']:.2f} m"
+        f"  ({result['satellite_only_unobservable_receivers']} receivers unobservable)",
+    ]
+    if args.haps:
+        lines.append(
+            f"with {len(args.haps)} HAPS mean 3D CRLB  {result['with_haps_mean_crlb_m']:.2f} m"
+            f"  ({result['with_haps_unobservable_receivers']} receivers unobservable)"
+        )
+    print("\n".join(lines))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``hapsplan`` command."""
+    from hapsplan import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="hapsplan",
+        description="Plan HAPS deployments that make GNSS positioning work in dense cities.",
+    )
+    parser.add_argument("--version", action="version", version=f"hapsplan {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("evaluate", help="evaluate the scenario (satellite-only, or given HAPS)")
+    p.add_argument("--config", type=Path, help="TOML configuration (default: Wall Street)")
+    p.add_argument(
+        "--haps", type=_haps_arg, nargs="+", metavar="LAT,LON,ALT_M", help="HAPS positions"
+    )
+    p.add_argument("--receivers", type=int, help="number of street receivers")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("config", help="print the full default configuration as TOML")
+    p.set_defaults(func=_cmd_config)
+
+    p = sub.add_parser("run", help="run the paper's optimisation and write a run folder")
+    p.add_argument("--config", type=Path, help="TOML configuration (default: Wall Street)")
+    p.add_argument("--out", type=Path, help="run folder (default: runs/<timestamp>)")
+    p.add_argument("--seed", type=int, help="optimiser seed")
+    p.add_argument("--population", type=int, help="population size N_pop")
+    p.add_argument("--generations", type=int, help="number of generations N_g")
+    p.add_argument("--receivers", type=int, help="number of street receivers")
+    p.add_argument("--preset", choices=["paper", "robust"], help="optimiser preset")
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue an interrupted run")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("report", help="regenerate figures and report.html of a finished run")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("compare", help="compare the optimiser with baselines on equal budgets")
+    p.add_argument("--config", type=Path, help="TOML configuration (default: Wall Street)")
+    p.add_argument("--seeds", type=int, default=5, help="independent seeds per method")
+    p.add_argument("--budget", type=int, help="unique evaluations per run (default: the preset's)")
+    p.add_argument("--receivers", type=int, help="number of street receivers")
+    p.add_argument("--out", type=Path, help="folder for compare.csv (default: runs/compare-<ts>)")
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("sweep", help="run a grid of configurations on Dask")
+    p.add_argument("sweep_file", type=Path, metavar="SWEEP.toml")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--workers", type=int, help="local workers (default: one per core)")
+    p.add_argument("--out", type=Path, help="sweep folder")
+    p.add_argument("--resume", action="store_true", help="skip runs that already completed")
+    p.set_defaults(func=_cmd_sweep)
+    return parser
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from hapsplan.runner import RunInterrupted, run_experiment
+
+    if args.resume is not None:
+        config, overrides = None, {}
+    else:
+        config, overrides = _load_run_config(args)
+    try:
+        summary = run_experiment(
+            config,
+            args.resume if args.resume is not None else None,
+            resume=args.resume is not None,
+            progress=not args.quiet,
+            overrides=overrides,
+        )
+    except RunInterrupted as exc:
+        print(f"hapsplan: {exc}", file=sys.stderr)
+        return 130
+    best = summary["best"]
+    print(
+        f"{summary['outcome']}: {best['count']} HAPS, mean 3D CRLB {best['mean_crlb_m']:.2f} m "
+        f"(satellite-only {summary['satellite_only_mean_crlb_m']:.2f} m); "
+        f"results in {summary['run_dir']}"
+    )
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from hapsplan import report
+
+    written = report.regenerate(args.run_dir)
+    print(f"wrote {len(written)} files to {args.run_dir}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from hapsplan import baselines
+
+    config, _ = _load_run_config(args)
+    return baselines.compare_command(config, seeds=args.seeds, budget=args.budget, out=args.out)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from hapsplan import sweep
+
+    return sweep.sweep_command(
+        args.sweep_file,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        out=args.out,
+        resume=args.resume,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hapsplan`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("hapsplan: interrupted.", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        message = str(exc).strip() or exc.__class__.__name__
+        print(f"hapsplan: {message}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,570 @@
+"""Validated configuration of a scenario and a run (one TOML file).
+
+Every section is a frozen pydantic model that rejects unknown keys. The defaults are the
+paper's Wall Street experiment; ``hapsplan config`` prints them as commented TOML, and
+:func:`load_config` reads such a file back. Validation errors become one sentence
+(:class:`ConfigError`) naming the key, the allowed range with its unit and, for unknown keys,
+the nearest valid key.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+__all__ = [
+    "ConfigError",
+    "CityConfig",
+    "ReceiversConfig",
+    "OrbitsConfig",
+    "HapsConfig",
+    "ErrorModelConfig",
+    "ErrorsConfig",
+    "OptimizerConfig",
+    "OutputConfig",
+    "RunConfig",
+    "load_config",
+    "parse_config",
+    "build_scenario",
+    "to_commented_toml",
+]
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message is one sentence for the user."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+def _existing_path(value: Path | None) -> Path | None:
+    if value is not None and not Path(value).expanduser().exists():
+        raise ValueError(f"file {value} does not exist")
+    return None if value is None else Path(value).expanduser()
+
+
+Latitude = Annotated[float, Field(ge=-90.0, le=90.0)]
+Longitude = Annotated[float, Field(ge=-180.0, le=180.0)]
+
+
+class CityConfig(_Section):
+    """The 3D city model and the region of interest."""
+
+    source: Path | None = Field(
+        None, description="City file; empty = the embedded Wall Street model (NYC Open Data)."
+    )
+    format: Literal["auto", "geojson", "osm", "mesh", "mitsuba"] = Field(
+        "auto", description="File format; 'auto' infers it from the file suffix."
+    )
+    origin_lla: tuple[Latitude, Longitude, float] | None = Field(
+        None,
+        description="Geodetic origin (deg, deg, m) of mesh/Mitsuba coordinates and of the "
+        "city frame; empty = centre of the footprints (required for meshes).",
+    )
+    height_property: str = Field("height_roof", description="GeoJSON roof-height property.")
+    ground_property: str | None = Field(
+        "ground_elevation", description="GeoJSON ground-elevation property (empty = none)."
+    )
+    height_units: Literal["m", "ft"] = Field("ft", description="Units of the GeoJSON heights.")
+    metres_per_level: float = Field(
+        3.0,
+        gt=0.0,
+        le=10.0,
+        description="OSM height per building:level when height is missing [m].",
+    )
+    roi_lla: list[tuple[Latitude, Longitude]] | None = Field(
+        None,
+        description="Region of interest as (lat, lon) vertices; empty = the Wall Street corridor.",
+    )
+    margin_m: float = Field(
+        100.0, ge=0.0, description="Least distance from the ROI to the model's edge [m]."
+    )
+
+    _check_source = field_validator("source")(_existing_path)
+
+    @field_validator("roi_lla")
+    @classmethod
+    def _roi_polygon(cls, value):
+        if value is not None and len(value) < 3:
+            raise ValueError("a region of interest needs at least 3 vertices")
+        return value
+
+
+class ReceiversConfig(_Section):
+    """Receivers: sampled on the streets of the ROI, or read from a CSV file."""
+
+    count: int = Field(100, ge=1, le=100_000, description="Number of street receivers.")
+    seed: int = Field(2026, ge=0, description="Seed of the receiver sampling.")
+    clearance_m: float = Field(2.0, ge=0.0, description="Least distance to any footprint [m].")
+    height_m: float = Field(1.5, ge=0.0, le=100.0, description="Antenna height above ground [m].")
+    csv: Path | None = Field(
+        None, description="CSV with lat_deg, lon_deg, height_m columns (replaces sampling)."
+    )
+
+    _check_csv = field_validator("csv")(_existing_path)
+
+
+class OrbitsConfig(_Section):
+    """GNSS orbits and the epoch(s)."""
+
+    source: Literal["tle", "almanac", "rinex", "nominal"] = Field(
+        "tle", description="Orbit source kind."
+    )
+    path: Path | None = Field(
+        None, description="Orbit file; empty = the embedded GPS TLE snapshot (CelesTrak)."
+    )
+    systems: list[Literal["GPS", "GAL", "BDS", "GLO"]] = Field(
+        ["GPS"], min_length=1, description="Constellations to use."
+    )
+    epoch_utc: datetime | None = Field(
+        None, description="Epoch (ISO 8601, UTC); empty = the pinned default epoch."
+    )
+    epochs_utc: list[datetime] | None = Field(
+        None, description="Several epochs for a time-robust plan (overrides epoch_utc)."
+    )
+    window_start_utc: datetime | None = Field(None, description="Start of an epoch window.")
+    window_end_utc: datetime | None = Field(None, description="End of an epoch window.")
+    window_step_s: float | None = Field(None, gt=0.0, description="Step of an epoch window [s].")
+    time_aggregate: Literal["mean", "max", "p95"] = Field(
+        "mean", description="How per-epoch average CRLBs combine in a multi-epoch objective."
+    )
+    elevation_mask_deg: float = Field(
+        10.0, ge=0.0, lt=90.0, description="Elevation mask for satellites and HAPS [deg]."
+    )
+
+    _check_path = field_validator("path")(_existing_path)
+
+    @field_validator("epoch_utc", "window_start_utc", "window_end_utc")
+    @classmethod
+    def _utc(cls, value: datetime | None) -> datetime | None:
+        if value is not None and value.tzinfo is None:
+            value = value.replace(tzinfo=UTC)
+        return None if value is None else value.astimezone(UTC)
+
+    @field_validator("epochs_utc")
+    @classmethod
+    def _utc_list(cls, value: list[datetime] | None) -> list[datetime] | None:
+        if value is None:
+            return None
+        if not value:
+            raise ValueError("epochs_utc needs at least one epoch")
+        return [(v if v.tzinfo else v.replace(tzinfo=UTC)).astimezone(UTC) for v in value]
+
+    @model_validator(mode="after")
+    def _window(self):
+        parts = (self.window_start_utc, self.window_end_utc, self.window_step_s)
+        if any(p is not None for p in parts) and not all(p is not None for p in parts):
+            raise ValueError(
+                "an epoch window needs window_start_utc, window_end_utc and window_step_s"
+            )
+        if self.window_start_utc and self.window_end_utc < self.window_start_utc:
+            raise ValueError("window_end_utc must not be before window_start_utc")
+        if self.source != "tle" and self.path is None and self.source != "nominal":
+            raise ValueError(f"orbit source '{self.source}' needs a path")
+        return self
+
+    def resolved_epochs_utc(self, default_epoch_utc: datetime) -> list[datetime]:
+        """The epochs this configuration asks for, in order."""
+        if self.epochs_utc:
+            return list(self.epochs_utc)
+        if self.window_start_utc is not None:
+            step = timedelta(seconds=self.window_step_s)
+            out, t = [], self.window_start_utc
+            while t <= self.window_end_utc:
+                out.append(t)
+                t += step
+            return out
+        return [self.epoch_utc or default_epoch_utc]
+
+
+class HapsConfig(_Section):
+    """The feasible HAPS region (paper Section II) and the count range."""
+
+    alt_min_m: float = Field(18_000.0, gt=0.0, description="Lowest HAPS altitude [m].")
+    alt_max_m: float = Field(22_000.0, gt=0.0, description="Highest HAPS altitude [m].")
+    min_elevation_deg: float = Field(
+        10.0, ge=0.0, lt=90.0, description="Least HAPS elevation from the region centre [deg]."
+    )
+    count_min: int = Field(1, ge=1, le=64, description="Fewest HAPS (N_min).")
+    count_max: int = Field(8, ge=1, le=64, description="Most HAPS (N_max).")
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        if self.alt_max_m <= self.alt_min_m:
+            raise ValueError("haps.alt_max_m must be greater than haps.alt_min_m")
+        if self.count_max < self.count_min:
+            raise ValueError("haps.count_max must be at least haps.count_min")
+        return self
+
+
+class ErrorModelConfig(_Section):
+    """One pseudorange error model: a Gaussian or a Gaussian mixture."""
+
+    kind: Literal["gaussian", "mixture"]
+    sigma_m: float | None = Field(None, gt=0.0, description="Gaussian standard deviation [m].")
+    means_m: list[float] | None = Field(None, description="Mixture means [m].")
+    sigmas_m: list[Annotated[float, Field(gt=0.0)]] | None = Field(
+        None, description="Mixture standard deviations [m]."
+    )
+    weights: list[Annotated[float, Field(ge=0.0)]] | None = Field(
+        None, description="Mixture weights (sum to 1)."
+    )
+
+    @model_validator(mode="after")
+    def _complete(self):
+        if self.kind == "gaussian" and self.sigma_m is None:
+            raise ValueError("a gaussian error model needs sigma_m")
+        if self.kind == "mixture":
+            if self.means_m is None or self.sigmas_m is None or self.weights is None:
+                raise ValueError("a mixture error model needs means_m, sigmas_m and weights")
+            if not len(self.means_m) == len(self.sigmas_m) == len(self.weights):
+                raise ValueError("means_m, sigmas_m and weights must have the same length")
+            if abs(sum(self.weights) - 1.0) > 1e-9:
+                raise ValueError("mixture weights must sum to 1")
+        return self
+
+    def build(self):
+        """The :mod:`hapsplan.errors` model."""
+        from hapsplan.errors import Gaussian, GaussianMixture
+
+        if self.kind == "gaussian":
+            return Gaussian(self.sigma_m)
+        return GaussianMixture(tuple(self.means_m), tuple(self.sigmas_m), tuple(self.weights))
+
+
+def _gauss(sigma_m: float) -> ErrorModelConfig:
+    return ErrorModelConfig(kind="gaussian", sigma_m=sigma_m)
+
+
+def _mix(means, sigmas, weights) -> ErrorModelConfig:
+    return ErrorModelConfig(kind="mixture", means_m=means, sigmas_m=sigmas, weights=weights)
+
+
+class LinkModelsConfig(_Section):
+    """LOS and NLOS error models of one source type."""
+
+    los: ErrorModelConfig
+    nlos: ErrorModelConfig
+
+
+_SATELLITE_DEFAULT = LinkModelsConfig(
+    los=_gauss(10.0), nlos=_mix([20.0, 40.0, 120.0], [15.0, 20.0, 50.0], [0.5, 0.4, 0.1])
+)
+_HAPS_DEFAULT = LinkModelsConfig(
+    los=_gauss(7.0), nlos=_mix([14.0, 28.0, 84.0], [10.0, 15.0, 35.0], [0.5, 0.4, 0.1])
+)
+
+
+class ErrorsConfig(_Section):
+    """Pseudorange error models; the defaults are the paper's Table I."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _merge_onto_defaults(cls, data: Any) -> Any:
+        # a file may set one model (say errors.haps.los) and keep Table I for the others
+        if not isinstance(data, dict):
+            return data
+        merged = {
+            source: {"los": None, "nlos": None, **(data.get(source) or {})}
+            if isinstance(data.get(source, {}), dict)
+            else data[source]
+            for source in ("satellite", "haps")
+        }
+        defaults = {"satellite": _SATELLITE_DEFAULT, "haps": _HAPS_DEFAULT}
+        for source, links in merged.items():
+            if isinstance(links, dict):
+                for link in ("los", "nlos"):
+                    if links[link] is None:
+                        links[link] = getattr(defaults[source], link)
+        extra = {k: v for k, v in data.items() if k not in merged}
+        return {**merged, **extra}
+
+    satellite: LinkModelsConfig = Field(
+        default_factory=lambda: _SATELLITE_DEFAULT, description="Satellite links."
+    )
+    haps: LinkModelsConfig = Field(default_factory=lambda: _HAPS_DEFAULT, description="HAPS links.")
+
+
+class OptimizerConfig(_Section):
+    """The modified ASDNSGA-II (paper Table II); unset values come from the preset."""
+
+    preset: Literal["paper", "robust"] = Field("paper", description="Parameter preset.")
+    seed: int = Field(1, ge=0, description="Seed of the optimiser (receivers have their own).")
+    population: int | None = Field(None, ge=4, le=100_000, description="N_pop (even).")
+    generations: int | None = Field(None, ge=1, le=1_000_000, description="N_g.")
+    crossover_probability: float | None = Field(None, ge=0.0, le=1.0, description="p_c.")
+    mutation_probability: float | None = Field(None, ge=0.0, le=1.0, description="p_m.")
+    eta_crossover: float | None = Field(None, gt=0.0, description="SBX distribution index eta_c.")
+    eta_mutation: float | None = Field(None, gt=0.0, description="PM distribution index eta_m.")
+    threshold_m: float = Field(20.0, gt=0.0, description="CRLB threshold tau [m].")
+    d_dec_threshold: float | None = Field(None, ge=0.0, description="d_dec^th.")
+    d_obj_threshold: float | None = Field(None, ge=0.0, description="d_obj^th.")
+    blx_alpha: float | None = Field(None, ge=0.0, description="BLX-alpha alpha.")
+
+    @field_validator("population")
+    @classmethod
+    def _even(cls, value: int | None) -> int | None:
+        if value is not None and value % 2:
+            raise ValueError("the population must be even (parents are paired)")
+        return value
+
+
+class OutputConfig(_Section):
+    """What a run writes."""
+
+    dir: Path | None = Field(None, description="Run folder; empty = runs/<timestamp>.")
+    figures: bool = Field(True, description="Write the figures (PNG and PDF).")
+    report: bool = Field(True, description="Write report.html and the 3D view.")
+
+
+class RunConfig(_Section):
+    """A whole hapsplan run: scenario, optimiser and outputs."""
+
+    city: CityConfig = CityConfig()
+    receivers: ReceiversConfig = ReceiversConfig()
+    orbits: OrbitsConfig = OrbitsConfig()
+    haps: HapsConfig = HapsConfig()
+    errors: ErrorsConfig = ErrorsConfig()
+    optimizer: OptimizerConfig = OptimizerConfig()
+    output: OutputConfig = OutputConfig()
+
+
+# --------------------------------------------------------------------------- errors
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    model: Any = RunConfig
+    for part in loc:
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        info = model.model_fields.get(part)
+        if info is None:
+            return model
+        model = info.annotation
+        if hasattr(model, "__args__"):  # Optional[...] etc.
+            models = [a for a in model.__args__ if isinstance(a, type) and issubclass(a, BaseModel)]
+            model = models[0] if models else None
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _sentence(err: dict, where: str) -> str:
+    loc = tuple(p for p in err["loc"] if isinstance(p, str))
+    key = ".".join(str(p) for p in err["loc"])
+    if err["type"] == "extra_forbidden":
+        parent = _model_at(loc[:-1])
+        options = sorted(parent.model_fields) if parent else []
+        close = difflib.get_close_matches(loc[-1], options, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        section = ".".join(loc[:-1]) or "the top level"
+        return f"{where}: unknown key '{key}' in {section}{hint}."
+    message = err["msg"].removeprefix("Value error, ")
+    model = _model_at(loc[:-1]) if loc else None
+    unit = ""
+    if model is not None and loc and loc[-1] in model.model_fields:
+        desc = model.model_fields[loc[-1]].description or ""
+        if desc.endswith("].") and "[" in desc:
+            unit = " [" + desc.rsplit("[", 1)[1].rstrip(".")
+    got = err.get("input")
+    if err["type"] == "missing":
+        return f"{where}: {key} is required."
+    if isinstance(got, dict):
+        return f"{where}: {message}."  # a whole-section rule; its message names the keys
+    if message.startswith("Input should be "):
+        message = "must be " + message.removeprefix("Input should be ")
+        return f"{where}: {key}{unit} {message} (got {got!r})."
+    return f"{where}: {key}{unit}: {message} (got {got!r})."
+
+
+def parse_config(data: dict[str, Any], where: str = "configuration") -> RunConfig:
+    """Validate a configuration mapping; raise :class:`ConfigError` with one sentence."""
+    try:
+        return RunConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_sentence(exc.errors()[0], where)) from None
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read and validate a hapsplan TOML configuration file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"configuration file {path} does not exist.") from None
+    except OSError as exc:
+        raise ConfigError(f"configuration file {path} cannot be read ({exc.strerror}).") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML ({exc}).") from None
+    base = path.parent
+
+    def rebase(section: str, key: str) -> None:
+        value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+        if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
+            data[section][key] = str(base / value)
+
+    for section, key in (("city", "source"), ("receivers", "csv"), ("orbits", "path")):
+        rebase(section, key)
+    return parse_config(data, where=str(path))
+
+
+# --------------------------------------------------------------------------- building
+def build_scenario(config: RunConfig):
+    """Build the :class:`hapsplan.scenario.Scenario` a configuration describes."""
+    import numpy as np
+
+    from hapsplan import orbits, receivers
+    from hapsplan.city import City
+    from hapsplan.errors import LinkErrorModels
+    from hapsplan.region import HapsRegion
+    from hapsplan.scenario import Scenario
+
+    cc = config.city
+    city = _load_city(cc)
+    roi_lla = np.asarray(cc.roi_lla if cc.roi_lla is not None else receivers.WALL_STREET_ROI_LLA)
+    roi_enu = receivers.roi_polygon_enu(roi_lla, city.origin_lla)
+    center_lla = receivers.region_center_lla(roi_lla, city.origin_lla)
+
+    rc = config.receivers
+    if rc.csv is not None:
+        rx_enu = receivers.load_receivers_csv(rc.csv, city.origin_lla)
+        rx_source = f"csv:{rc.csv}"
+    else:
+        rx_enu = receivers.sample_street_receivers(
+            city,
+            rc.count,
+            roi_enu,
+            clearance_m=rc.clearance_m,
+            height_m=rc.height_m,
+            margin_m=cc.margin_m,
+            seed=rc.seed,
+        )
+        rx_source = f"sampled: {rc.count} street points, seed {rc.seed}"
+
+    oc = config.orbits
+    if oc.source == "tle" and oc.path is None:
+        constellation = orbits.default_constellation()
+    else:
+        constellation = orbits.load_constellation(oc.source, oc.path, systems=oc.systems)
+    epochs = oc.resolved_epochs_utc(orbits.DEFAULT_EPOCH_UTC)
+    sat_sets = tuple(s.select(oc.systems) for s in constellation.at_many(epochs))
+
+    hc = config.haps
+    region = HapsRegion(
+        center_lla=np.asarray(center_lla, dtype=float),
+        alt_min_m=hc.alt_min_m,
+        alt_max_m=hc.alt_max_m,
+        min_elevation_deg=hc.min_elevation_deg,
+    )
+    ec = config.errors
+    return Scenario(
+        city=city,
+        receivers_enu_m=rx_enu,
+        satellites=sat_sets,
+        region=region,
+        satellite_errors=LinkErrorModels(ec.satellite.los.build(), ec.satellite.nlos.build()),
+        haps_errors=LinkErrorModels(ec.haps.los.build(), ec.haps.nlos.build()),
+        elevation_mask_deg=oc.elevation_mask_deg,
+        time_aggregate=oc.time_aggregate,
+        provenance={
+            "city": city.source,
+            "receivers": rx_source,
+            "orbits": constellation.source,
+            "systems": list(oc.systems),
+            "epochs_utc": [e.isoformat() for e in epochs],
+        },
+    )
+
+
+def _load_city(cc: CityConfig):
+    from hapsplan.city import City
+
+    if cc.source is None:
+        return City.wall_street()
+    fmt = cc.format
+    if fmt == "auto":
+        suffix = cc.source.suffix.lower()
+        fmt = {
+            ".geojson": "geojson",
+            ".json": "geojson",
+            ".osm": "osm",
+            ".xml": "mitsuba",
+        }.get(suffix, "mesh")
+    origin = None if cc.origin_lla is None else list(cc.origin_lla)
+    if fmt == "geojson":
+        return City.from_geojson(
+            cc.source,
+            origin,
+            height_property=cc.height_property,
+            ground_property=cc.ground_property,
+            units=cc.height_units,
+        )
+    if fmt == "osm":
+        return City.from_osm(cc.source, origin, metres_per_level=cc.metres_per_level)
+    if origin is None:
+        raise ConfigError(f"city.origin_lla is required for the {fmt} city {cc.source}.")
+    if fmt == "mitsuba":
+        return City.from_mitsuba(cc.source, origin)
+    return City.from_mesh(cc.source, origin)
+
+
+# --------------------------------------------------------------------------- TOML output
+def _toml_value(value: Any) -> str:
+    import tomli_w
+
+    if isinstance(value, list):  # inline arrays read better than tomli_w's multi-line ones
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+
+
+def _emit_section(model: BaseModel, name: str, lines: list[str]) -> None:
+    cls = type(model)
+    doc = (cls.__doc__ or "").strip().splitlines()[0]
+    lines += ["", f"# {doc}", f"[{name}]"]
+    nested = []
+    for key, info in cls.model_fields.items():
+        value = getattr(model, key)
+        if isinstance(value, BaseModel):
+            nested.append((key, value))
+            continue
+        if isinstance(model, ErrorModelConfig) and value is None:
+            continue  # keys of the other kind of error model
+        if info.description:
+            lines.append(f"# {info.description}")
+        plain = value if not isinstance(value, Path) else str(value)
+        if isinstance(plain, datetime):
+            plain = plain.isoformat().replace("+00:00", "Z")
+        if isinstance(plain, tuple):
+            plain = list(plain)
+        if plain is None:
+            lines.append(f"# {key} =")
+        else:
+            dumped = model.model_dump(mode="json", include={key})[key]
+            lines.append(f"{key} = {_toml_value(dumped)}")
+    for key, value in nested:
+        _emit_section(value, f"{name}.{key}", lines)
+
+
+def to_commented_toml(config: RunConfig) -> str:
+    """The configuration as commented TOML that :func:`load_config` reads back unchanged.
+
+    Keys whose value is empty (``None``) are written commented out with their meaning.
+    """
+    lines = [
+        "# hapsplan configuration. Every key is optional; the values shown are the defaults",
+        "# (the paper's Wall Street experiment). Paths are relative to this file.",
+    ]
+    for key in type(config).model_fields:
+        _emit_section(getattr(config, key), key, lines)
+    return "\n".join(lines).lstrip("\n") + "\n"
