@@ -425,7 +425,6 @@ def build_scenario(config: RunConfig):
     import numpy as np
 
     from hapsplan import orbits, receivers
-    from hapsplan.city import City
     from hapsplan.errors import LinkErrorModels
     from hapsplan.region import HapsRegion
     from hapsplan.scenario import Scenario
