@@ -1,0 +1,372 @@
+"""The scenario: city, receivers, epoch(s), satellites, error models and the HAPS region.
+
+A :class:`Scenario` evaluates the paper's objective, the average over receivers of the
+3D CRLB ``sqrt(tr [I^-1]_{1:3,1:3})`` (paper eq. (1)), for one or many HAPS configurations.
+
+What is computed once, when the scenario is built:
+
+* each receiver's satellite links: the elevation mask from the receiver's own geodetic up,
+  the LOS/NLOS verdict by ray casting through the city mesh, and the ten-number Fisher
+  summary of the satellites (:func:`hapsplan.crlb.fisher_sums`), per epoch;
+* the affine map from the HAPS-region frame (ENU about the region centre ``p_c``) to the
+  city frame, and each receiver's up vector in the city frame.
+
+What is computed per HAPS candidate batch: one ray per (candidate, HAPS, receiver) link
+above the receiver's elevation mask, the HAPS Fisher summaries, and the closed-form CRLB of
+satellites plus HAPS. HAPS are quasi-stationary, so their LOS is computed once and reused
+for every epoch of a multi-epoch scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan import geodesy
+from hapsplan.crlb import crlb_3d_from_sums, fisher_sums
+from hapsplan.errors import PAPER_TABLE_I, LinkErrorModels
+
+if TYPE_CHECKING:
+    from hapsplan.city import City
+    from hapsplan.config import RunConfig
+    from hapsplan.orbits import SatelliteSet
+    from hapsplan.region import HapsRegion
+
+__all__ = ["Scenario", "TimeAggregate"]
+
+TimeAggregate = Literal["mean", "max", "p95"]
+
+#: Candidates x receivers x HAPS links evaluated per chunk (bounds the memory of a batch).
+_LINKS_PER_CHUNK = 400_000
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything needed to evaluate the average 3D CRLB of a HAPS configuration.
+
+    Parameters
+    ----------
+    city : City
+        Buildings, in the ENU frame of ``city.origin_lla``.
+    receivers_enu_m : (N, 3) float
+        Receiver antenna positions in the city frame [m].
+    satellites : sequence of SatelliteSet
+        GNSS satellites at each epoch (one entry for the paper's single-epoch problem).
+    region : HapsRegion
+        The feasible HAPS region; its centre ``p_c`` defines the HAPS frame.
+    satellite_errors, haps_errors : LinkErrorModels
+        LOS and NLOS pseudorange error models (default: the paper's Table I).
+    elevation_mask_deg : float
+        Elevation mask for satellites and HAPS alike, from each receiver [deg].
+    time_aggregate : {"mean", "max", "p95"}
+        How a multi-epoch objective combines the per-epoch average CRLBs.
+    provenance : dict
+        What the scenario was built from (city source, orbit source, seeds, ...), for reports.
+    """
+
+    city: City
+    receivers_enu_m: NDArray[np.float64]
+    satellites: tuple[SatelliteSet, ...]
+    region: HapsRegion
+    satellite_errors: LinkErrorModels = PAPER_TABLE_I["satellite"]
+    haps_errors: LinkErrorModels = PAPER_TABLE_I["haps"]
+    elevation_mask_deg: float = 10.0
+    time_aggregate: TimeAggregate = "mean"
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        rx = np.array(self.receivers_enu_m, dtype=float, copy=True)
+        if rx.ndim != 2 or rx.shape[1] != 3 or rx.shape[0] == 0:
+            raise ValueError(f"receivers_enu_m must be a non-empty (N, 3) array, got {rx.shape}")
+        if not np.all(np.isfinite(rx)):
+            raise ValueError("receivers_enu_m contains non-finite coordinates")
+        rx.setflags(write=False)
+        object.__setattr__(self, "receivers_enu_m", rx)
+        sats = tuple(self.satellites) if isinstance(self.satellites, Sequence) else None
+        if not sats:
+            raise ValueError("a scenario needs satellites for at least one epoch")
+        object.__setattr__(self, "satellites", sats)
+        if self.time_aggregate not in ("mean", "max", "p95"):
+            raise ValueError(
+                f"time_aggregate must be 'mean', 'max' or 'p95', got {self.time_aggregate!r}"
+            )
+
+    # ----------------------------------------------------------------- constructors
+    @classmethod
+    def wall_street(cls, **overrides: Any) -> Scenario:
+        """The embedded default: the paper's Wall Street experiment.
+
+        Parameters
+        ----------
+        **overrides
+            Nested configuration overrides, e.g. ``receivers={"count": 50}``.
+        """
+        from hapsplan.config import RunConfig
+
+        return cls.from_config(RunConfig.model_validate(overrides))
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Build a scenario from a hapsplan TOML configuration file."""
+        from hapsplan.config import load_config
+
+        return cls.from_config(load_config(path))
+
+    @classmethod
+    def from_config(cls, config: RunConfig) -> Scenario:
+        """Build a scenario from a validated :class:`hapsplan.config.RunConfig`."""
+        from hapsplan.config import build_scenario
+
+        return build_scenario(config)
+
+    # ----------------------------------------------------------------- geometry
+    @property
+    def epochs_utc(self) -> tuple[datetime, ...]:
+        """Epoch of each satellite set."""
+        return tuple(s.epoch_utc for s in self.satellites)
+
+    @property
+    def n_receivers(self) -> int:
+        """Number of receivers."""
+        return int(self.receivers_enu_m.shape[0])
+
+    @cached_property
+    def receivers_ecef_m(self) -> NDArray[np.float64]:
+        """Receiver positions, ECEF [m], (N, 3)."""
+        return geodesy.enu_to_ecef(self.receivers_enu_m, self.city.origin_lla)
+
+    @cached_property
+    def receivers_lla(self) -> NDArray[np.float64]:
+        """Receiver positions: latitude [deg], longitude [deg], height [m], (N, 3)."""
+        return geodesy.ecef_to_lla(self.receivers_ecef_m)
+
+    @cached_property
+    def _receiver_up_city(self) -> NDArray[np.float64]:
+        # each receiver's geodetic up, expressed in the city ENU frame, (N, 3)
+        up_ecef = geodesy.enu_rotation(self.receivers_lla[:, 0], self.receivers_lla[:, 1])[:, 2]
+        rot_city = geodesy.enu_rotation(self.city.origin_lla[0], self.city.origin_lla[1])
+        return up_ecef @ rot_city.T
+
+    @cached_property
+    def _region_to_city(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        # affine map x_city = x_region @ M + t (both ENU frames are rigid motions of ECEF)
+        rot_region = geodesy.enu_rotation(self.region.center_lla[0], self.region.center_lla[1])
+        rot_city = geodesy.enu_rotation(self.city.origin_lla[0], self.city.origin_lla[1])
+        matrix = rot_region @ rot_city.T
+        offset = geodesy.ecef_to_enu(
+            geodesy.lla_to_ecef(self.region.center_lla), self.city.origin_lla
+        )
+        return matrix, offset
+
+    def region_to_city_enu(self, enu_region_m: ArrayLike) -> NDArray[np.float64]:
+        """Map positions from the HAPS-region ENU frame to the city ENU frame [m]."""
+        matrix, offset = self._region_to_city
+        return np.asarray(enu_region_m, dtype=float) @ matrix + offset
+
+    def haps_lla_to_region_enu(self, haps_lla: ArrayLike) -> NDArray[np.float64]:
+        """HAPS geodetic positions (deg, deg, m) to the region ENU frame [m]."""
+        return geodesy.lla_to_enu(haps_lla, self.region.center_lla)
+
+    # ----------------------------------------------------------------- satellites
+    @cached_property
+    def satellite_links(self) -> tuple[dict[str, NDArray], ...]:
+        """Per epoch: satellite visibility, LOS and Fisher summaries of every receiver.
+
+        Each entry has ``visible`` (N, M) bool (above the elevation mask), ``los`` (N, M)
+        bool (line of sight, only meaningful where visible), ``elevation_deg`` and
+        ``azimuth_deg`` (N, M), ``sums`` (N, 10) and ``n_links`` (N,).
+        """
+        out = []
+        rx_ecef = self.receivers_ecef_m
+        for sats in self.satellites:
+            angles = geodesy.look_angles(rx_ecef, sats.ecef_m)  # (N, M, 3)
+            visible = angles[..., 1] >= self.elevation_mask_deg
+            sat_city = geodesy.ecef_to_enu(sats.ecef_m, self.city.origin_lla)
+            los = np.zeros_like(visible)
+            rows, cols = np.nonzero(visible)
+            if rows.size:
+                los[rows, cols] = self.city.los_pairs(self.receivers_enu_m[rows], sat_city[cols])
+            d = sat_city[None, :, :] - self.receivers_enu_m[:, None, :]
+            u = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            psi = np.where(
+                visible,
+                np.where(
+                    los, self.satellite_errors.psi_los_per_m2, self.satellite_errors.psi_nlos_per_m2
+                ),
+                0.0,
+            )
+            out.append(
+                {
+                    "visible": visible,
+                    "los": los & visible,
+                    "azimuth_deg": angles[..., 0],
+                    "elevation_deg": angles[..., 1],
+                    "sums": fisher_sums(u, psi),
+                    "n_links": visible.sum(axis=1),
+                }
+            )
+        return tuple(out)
+
+    @cached_property
+    def _satellite_sums(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        links = self.satellite_links
+        return (
+            np.stack([lk["sums"] for lk in links]),  # (E, N, 10)
+            np.stack([lk["n_links"] for lk in links]),  # (E, N)
+        )
+
+    def satellite_los_share(self) -> float:
+        """Share of receiver-satellite links above the mask that are line of sight."""
+        visible = sum(int(lk["visible"].sum()) for lk in self.satellite_links)
+        los = sum(int(lk["los"].sum()) for lk in self.satellite_links)
+        return los / visible if visible else float("nan")
+
+    # ----------------------------------------------------------------- evaluation
+    def haps_links(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> dict[str, NDArray]:
+        """Visibility and LOS of HAPS links for a batch of configurations.
+
+        Parameters
+        ----------
+        haps_enu_m : (C, K, 3) float
+            HAPS positions in the region ENU frame [m].
+        active : (C, K) bool, optional
+            Which slots hold a HAPS (default: all).
+
+        Returns
+        -------
+        dict
+            ``unit`` (C, N, K, 3) receiver-to-HAPS unit vectors in the city frame,
+            ``visible`` (C, N, K) above the receiver's elevation mask and active,
+            ``los`` (C, N, K) line of sight (False where not visible).
+        """
+        haps = np.asarray(haps_enu_m, dtype=float)
+        if haps.ndim != 3 or haps.shape[-1] != 3:
+            raise ValueError(f"haps_enu_m must be (C, K, 3), got {haps.shape}")
+        n_cand, n_slots = haps.shape[:2]
+        act = np.ones((n_cand, n_slots), bool) if active is None else np.asarray(active, bool)
+        haps_city = self.region_to_city_enu(haps)  # (C, K, 3)
+        rx = self.receivers_enu_m
+        d = haps_city[:, None, :, :] - rx[None, :, None, :]  # (C, N, K, 3)
+        rng = np.linalg.norm(d, axis=-1)
+        unit = d / np.where(rng > 0, rng, 1.0)[..., None]
+        sin_el = np.einsum("cnkj,nj->cnk", unit, self._receiver_up_city)
+        visible = (sin_el >= np.sin(np.radians(self.elevation_mask_deg))) & act[:, None, :]
+        los = np.zeros_like(visible)
+        idx = np.nonzero(visible)
+        if idx[0].size:
+            los[idx] = self.city.los_pairs(rx[idx[1]], haps_city[idx[0], idx[2]])
+        return {"unit": unit, "visible": visible, "los": los}
+
+    def crlb_batch_m(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Per-receiver 3D CRLB for a batch of HAPS configurations, at every epoch.
+
+        Parameters
+        ----------
+        haps_enu_m : (C, K, 3) float
+            HAPS positions in the region ENU frame [m]; ``K`` may be 0.
+        active : (C, K) bool, optional
+            Which slots hold a HAPS (default: all).
+
+        Returns
+        -------
+        (E, C, N) float
+            3D CRLB [m] per epoch, candidate and receiver (``inf`` where unobservable).
+        """
+        haps = np.asarray(haps_enu_m, dtype=float)
+        if haps.ndim != 3 or haps.shape[-1] != 3:
+            raise ValueError(f"haps_enu_m must be (C, K, 3), got {haps.shape}")
+        act = None if active is None else np.asarray(active, bool)
+        sat_sums, sat_links = self._satellite_sums
+        n_cand, n_slots = haps.shape[:2]
+        out = np.empty((len(self.satellites), n_cand, self.n_receivers))
+        step = max(1, _LINKS_PER_CHUNK // max(1, self.n_receivers * max(n_slots, 1)))
+        for start in range(0, n_cand, step):
+            sl = slice(start, min(n_cand, start + step))
+            if n_slots == 0:
+                sums = np.zeros((sl.stop - sl.start, self.n_receivers, 10))
+                n_haps = np.zeros((sl.stop - sl.start, self.n_receivers), int)
+            else:
+                links = self.haps_links(haps[sl], None if act is None else act[sl])
+                psi = np.where(
+                    links["visible"],
+                    np.where(
+                        links["los"],
+                        self.haps_errors.psi_los_per_m2,
+                        self.haps_errors.psi_nlos_per_m2,
+                    ),
+                    0.0,
+                )
+                sums = fisher_sums(links["unit"], psi)  # (c, N, 10)
+                n_haps = links["visible"].sum(axis=-1)
+            out[:, sl] = crlb_3d_from_sums(
+                sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None]
+            )
+        return out
+
+    def aggregate_over_epochs(self, per_epoch: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Combine per-epoch values (axis 0) with the scenario's ``time_aggregate``."""
+        if per_epoch.shape[0] == 1:
+            return per_epoch[0]
+        if self.time_aggregate == "mean":
+            return per_epoch.mean(axis=0)
+        if self.time_aggregate == "max":
+            return per_epoch.max(axis=0)
+        return np.percentile(per_epoch, 95, axis=0)
+
+    def mean_crlb_m(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """The optimisation objective: average 3D CRLB over receivers [m], per candidate.
+
+        This is the optimiser's objective signature: ``haps_enu_m`` (C, K, 3) in the region
+        frame and ``active`` (C, K). Over several epochs the per-epoch averages are combined
+        with ``time_aggregate``.
+        """
+        return self.aggregate_over_epochs(self.crlb_batch_m(haps_enu_m, active).mean(axis=-1))
+
+    def crlb_m(self, haps_lla: ArrayLike = ()) -> NDArray[np.float64]:
+        """Per-receiver 3D CRLB [m] for one HAPS configuration.
+
+        Parameters
+        ----------
+        haps_lla : (K, 3) float
+            HAPS latitude [deg], longitude [deg], altitude [m]; ``K`` may be 0 for the
+            satellite-only case.
+
+        Returns
+        -------
+        (N,) float
+            3D CRLB [m] of each receiver (``inf`` where unobservable); over several epochs,
+            the per-receiver values combined with ``time_aggregate``.
+        """
+        lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
+        enu = self.haps_lla_to_region_enu(lla)[None]
+        return self.aggregate_over_epochs(self.crlb_batch_m(enu)[:, 0])
+
+    @cached_property
+    def satellite_only_crlb_m(self) -> NDArray[np.float64]:
+        """Per-receiver 3D CRLB with satellites only [m], (N,)."""
+        return self.crlb_m(np.zeros((0, 3)))
+
+    def region_center_satellites(self, epoch_index: int = 0) -> list[dict[str, Any]]:
+        """Satellites above the elevation mask from the region centre: name, azimuth, elevation."""
+        sats = self.satellites[epoch_index]
+        center_ecef = geodesy.lla_to_ecef(self.region.center_lla)
+        angles = geodesy.look_angles(center_ecef, sats.ecef_m)[0]
+        rows = [
+            {"name": name, "system": system, "az_deg": float(az), "el_deg": float(el)}
+            for name, system, (az, el, _) in zip(sats.names, sats.systems, angles, strict=True)
+            if el >= self.elevation_mask_deg
+        ]
+        return sorted(rows, key=lambda r: -r["el_deg"])
