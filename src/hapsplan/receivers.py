@@ -1,0 +1,323 @@
+"""Street receivers: the region of interest (ROI), seeded sampling and CSV input/output.
+
+The paper places ``N_r`` receivers at random on the streets of the "Wall Street area" and
+keeps them "well within the interior of the model" to avoid edge effects (missing
+buildings beyond the model's edge would make HAPS links look LOS). This module provides
+
+* :data:`WALL_STREET_ROI_LLA`, the default ROI: the Wall Street canyon from Broadway to
+  Pearl Street with the blocks either side, from Pine Street (north) to Exchange Place
+  (south);
+* :func:`sample_street_receivers`, seeded uniform sampling of street points inside the ROI,
+  at least ``clearance_m`` from every footprint and inside a margin from the model edge;
+* :func:`load_receivers_csv` / :func:`save_receivers_csv` for user-given receivers.
+
+Receiver height
+---------------
+A receiver stands ``height_m`` (1.5 m, a handheld) above the local ground, taken as the
+base of the nearest building footprint (the model has no street terrain; NYC bases range
+0-12.5 m over the model).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan.city import City
+from hapsplan.geodesy import enu_to_lla, lla_to_enu
+
+__all__ = [
+    "ReceiverError",
+    "WALL_STREET_ROI_LLA",
+    "WALL_STREET_ROI_MARGIN_M",
+    "DEFAULT_MARGIN_M",
+    "DEFAULT_CLEARANCE_M",
+    "DEFAULT_HEIGHT_M",
+    "roi_polygon_enu",
+    "region_center_lla",
+    "sample_street_receivers",
+    "load_receivers_csv",
+    "save_receivers_csv",
+]
+
+#: Default ROI: (lat [deg], lon [deg]) vertices of the Wall Street corridor.
+#:
+#: A rectangle aligned with Wall Street (bearing about 127 deg). Along the street it runs
+#: from the centre line of Broadway (Trinity Church, 1 Wall St) to Pearl Street, about 415 m;
+#: across it from 90 m south of the Wall Street centre line (beyond Exchange Place) to 85 m
+#: north (beyond the north kerb of Pine Street). It contains the canyons of Wall St, Pine
+#: St, Exchange Pl, Broad/Nassau St, William St and the east side of Broadway, lined by the
+#: NYSE, 40 Wall (246 m) and the south side of 1 Chase Manhattan Plaza's block: 44
+#: buildings of 18-249 m (median 98 m) intersect it, and 39 % of its 7.3 ha is street.
+#: These are the deep canyons of the paper's "Wall Street area".
+#:
+#: Margin from the edge of the shipped model's footprint bounding box (lon -74.01792 ...
+#: -73.99603, lat 40.70305 ... 40.71499): west 467 m, south 200 m, east 949 m, north 731 m,
+#: so **200 m** at the least (towards the model's southern cut at 40.703 N). gnss.md §3
+#: notes that a 200-290 m building blocks a 10 deg source out to 1.1-1.6 km, so a margin of
+#: that size would be needed to rule out edge effects for the lowest HAPS; this model (1.85 x
+#: 1.33 km) cannot give it anywhere, and 200 m is what it gives. Edge effects therefore
+#: remain possible for sources below about 45 deg seen towards the south.
+WALL_STREET_ROI_LLA: tuple[tuple[float, float], ...] = (
+    (40.70841, -74.01111),
+    (40.70609, -74.00726),
+    (40.70485, -74.00855),
+    (40.70717, -74.01240),
+)
+#: Smallest distance of :data:`WALL_STREET_ROI_LLA` from the shipped model's footprint
+#: bounding box [m] (measured in the model's ENU frame; the south side).
+WALL_STREET_ROI_MARGIN_M = 200.0
+#: Default minimum distance of the ROI from the model's footprint bounding box [m]: about
+#: one city block, so that every receiver's own canyon and the blocks around it are modelled.
+DEFAULT_MARGIN_M = 150.0
+#: Default minimum distance of a receiver from any footprint [m] (a pedestrian on the
+#: sidewalk, and clear of footprint simplification errors of about 1 m).
+DEFAULT_CLEARANCE_M = 2.0
+#: Default antenna height above the local ground [m] (handheld receiver).
+DEFAULT_HEIGHT_M = 1.5
+
+_CSV_COLUMNS = ("lat_deg", "lon_deg", "height_m")
+
+
+class ReceiverError(ValueError):
+    """Receivers cannot be placed or read as asked."""
+
+
+def _roi_array(roi_lla: ArrayLike) -> NDArray[np.float64]:
+    roi = np.asarray(roi_lla, dtype=np.float64)
+    if roi.ndim != 2 or roi.shape[1] not in (2, 3) or len(roi) < 3:
+        raise ReceiverError("roi_lla must be at least 3 (lat_deg, lon_deg) vertices")
+    if not np.all(np.isfinite(roi)) or np.any(np.abs(roi[:, 0]) > 90.0):
+        raise ReceiverError("roi_lla must hold finite latitudes within +-90 deg")
+    return roi[:, :2]
+
+
+def roi_polygon_enu(roi_lla: ArrayLike, origin_lla: ArrayLike) -> shapely.Polygon:
+    """ROI polygon in the ENU plane of a city.
+
+    Parameters
+    ----------
+    roi_lla : (K, 2) float
+        Vertices: latitude [deg], longitude [deg] (a third column is ignored).
+    origin_lla : (3,) float
+        ENU origin (deg, deg, m), usually ``city.origin_lla``.
+
+    Returns
+    -------
+    shapely.Polygon
+        East/north vertices [m], valid and counter-clockwise.
+    """
+    roi = _roi_array(roi_lla)
+    origin = np.asarray(origin_lla, dtype=np.float64)
+    lla = np.column_stack([roi, np.full(len(roi), origin[2])])
+    poly = shapely.Polygon(lla_to_enu(lla, origin)[:, :2])
+    if not poly.is_valid or poly.area <= 0.0:
+        raise ReceiverError("roi_lla does not describe a simple polygon with positive area")
+    return shapely.orient_polygons(poly, exterior_cw=False)
+
+
+def region_center_lla(roi_lla: ArrayLike, origin_lla: ArrayLike) -> NDArray[np.float64]:
+    """The region centre ``p_c`` of the paper: the ROI centroid at ground height.
+
+    Parameters
+    ----------
+    roi_lla : (K, 2) float
+        ROI vertices (lat [deg], lon [deg]).
+    origin_lla : (3,) float
+        ENU origin of the city (deg, deg, m); its ground plane gives the height.
+
+    Returns
+    -------
+    (3,) float
+        Latitude [deg], longitude [deg], height [m] of the centroid of the ROI polygon (area
+        centroid in the ENU plane) on the origin's ground plane (ENU up = 0).
+    """
+    poly = roi_polygon_enu(roi_lla, origin_lla)
+    c = poly.centroid
+    return enu_to_lla(np.array([c.x, c.y, 0.0]), origin_lla)
+
+
+def _model_box(city: City) -> tuple[float, float, float, float]:
+    if city.footprints_enu_m:
+        return tuple(float(x) for x in shapely.total_bounds(np.asarray(city.footprints_enu_m)))
+    b = city.bounds_enu_m
+    return float(b[0, 0]), float(b[0, 1]), float(b[1, 0]), float(b[1, 1])
+
+
+def sample_street_receivers(
+    city: City,
+    n: int,
+    roi_enu_m: shapely.Polygon,
+    *,
+    clearance_m: float = DEFAULT_CLEARANCE_M,
+    height_m: float = DEFAULT_HEIGHT_M,
+    margin_m: float = DEFAULT_MARGIN_M,
+    seed: int | np.random.Generator | None = 0,
+    max_batches: int = 200,
+) -> NDArray[np.float64]:
+    """Seeded uniform street receivers inside a region of interest.
+
+    Candidates are drawn uniformly over the ROI's bounding box in batches (one
+    ``numpy.random.Generator``), kept if inside the ROI and at least ``clearance_m`` from
+    every footprint (exact distance via an STRtree), until ``n`` are found.
+
+    Parameters
+    ----------
+    city : City
+        City model with footprints.
+    n : int
+        Number of receivers.
+    roi_enu_m : shapely.Polygon
+        ROI in the city's ENU plane [m] (see :func:`roi_polygon_enu`).
+    clearance_m : float
+        Minimum horizontal distance from any footprint [m].
+    height_m : float
+        Antenna height above the local ground [m]; the local ground is the base of the
+        nearest footprint.
+    margin_m : float
+        Minimum distance of the whole ROI from the edge of the model's footprint bounding
+        box [m].
+    seed : int, Generator or None
+        Seed (or generator) of the draw; the same seed gives the same receivers.
+    max_batches : int
+        Give up after this many batches.
+
+    Returns
+    -------
+    (n, 3) float
+        Receiver positions, east/north/up [m] in the city frame.
+
+    Raises
+    ------
+    ReceiverError
+        The city has no footprints, the ROI leaves the margin, the ROI has no street area,
+        or ``n`` receivers cannot be found.
+    """
+    if n < 0:
+        raise ReceiverError(f"n must be non-negative, got {n}")
+    if not city.footprints_enu_m:
+        raise ReceiverError(f"city {city.source} has no footprints to tell streets from buildings")
+    if not isinstance(roi_enu_m, shapely.Polygon | shapely.MultiPolygon) or roi_enu_m.area <= 0:
+        raise ReceiverError("roi_enu_m must be a polygon with positive area")
+    x0, y0, x1, y1 = _model_box(city)
+    rx0, ry0, rx1, ry1 = roi_enu_m.bounds
+    margin = min(rx0 - x0, ry0 - y0, x1 - rx1, y1 - ry1)
+    if margin < margin_m:
+        raise ReceiverError(
+            f"the ROI comes within {margin:.0f} m of the city model's edge, "
+            f"closer than margin_m = {margin_m:g} m"
+        )
+    street = roi_enu_m.difference(city.footprint_union.buffer(clearance_m))
+    # (A lower bound on the street area is enough here; holes count as street.)
+    if street.area <= 0.0:
+        raise ReceiverError(f"the ROI has no street area {clearance_m:g} m clear of buildings")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    shapely.prepare(roi_enu_m)
+    # Courtyards (footprint holes) are not streets: test against the filled footprints.
+    filled = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
+    tree = shapely.STRtree(filled)
+    batch = int(min(max(2.0 * n * roi_enu_m.envelope.area / street.area, 256), 1_000_000))
+    found: list[NDArray[np.float64]] = []
+    got = 0
+    for _ in range(max_batches):
+        if got >= n:
+            break
+        xy = np.column_stack([rng.uniform(rx0, rx1, batch), rng.uniform(ry0, ry1, batch)])
+        xy = xy[shapely.contains_xy(roi_enu_m, xy[:, 0], xy[:, 1])]
+        if len(xy) == 0:
+            continue
+        (_, nearest), dist = tree.query_nearest(
+            shapely.points(xy), return_distance=True, all_matches=False
+        )
+        ok = dist >= clearance_m
+        z = city.base_m[nearest[ok]] + height_m
+        found.append(np.column_stack([xy[ok], z]))
+        got += int(ok.sum())
+    if got < n:
+        raise ReceiverError(
+            f"only {got} of {n} street receivers were found in the ROI after {max_batches} batches"
+        )
+    return np.vstack(found)[:n] if found else np.zeros((0, 3))
+
+
+def load_receivers_csv(path: str | Path, origin_lla: ArrayLike) -> NDArray[np.float64]:
+    """Read receivers from a CSV file with header ``lat_deg,lon_deg,height_m``.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV file; other columns are ignored, blank lines skipped.
+    origin_lla : (3,) float
+        City ENU origin (deg, deg, m).
+
+    Returns
+    -------
+    (n, 3) float
+        Receiver positions, east/north/up [m] in the city frame. ``height_m`` is in the
+        city's vertical datum (ENU up = ``height_m - origin height`` up to Earth curvature;
+        for the shipped NYC model that is ground elevation NAVD88 plus antenna height).
+
+    Raises
+    ------
+    ReceiverError
+        Missing file, missing header columns, or a malformed row (naming the line).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ReceiverError(f"receiver file {path} does not exist")
+    rows: list[tuple[float, float, float]] = []
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        header = [h.strip() for h in (reader.fieldnames or [])]
+        missing = [c for c in _CSV_COLUMNS if c not in header]
+        if missing:
+            raise ReceiverError(
+                f"receiver file {path} lacks the header column(s) {', '.join(missing)} "
+                f"(need {','.join(_CSV_COLUMNS)})"
+            )
+        reader.fieldnames = header
+        for row in reader:
+            line = reader.line_num
+            if all((v or "").strip() == "" for k, v in row.items() if k is not None):
+                continue
+            if None in row or any(row.get(c) is None for c in _CSV_COLUMNS):
+                raise ReceiverError(
+                    f"receiver file {path} line {line} has the wrong number of fields"
+                )
+            try:
+                lat, lon, h = (float(row[c]) for c in _CSV_COLUMNS)
+            except ValueError as exc:
+                raise ReceiverError(
+                    f"receiver file {path} line {line} has a non-numeric value"
+                ) from exc
+            if not all(math.isfinite(v) for v in (lat, lon, h)) or abs(lat) > 90.0:
+                raise ReceiverError(f"receiver file {path} line {line} has an invalid coordinate")
+            rows.append((lat, lon, h))
+    if not rows:
+        raise ReceiverError(f"receiver file {path} has no receivers")
+    return lla_to_enu(np.asarray(rows), origin_lla)
+
+
+def save_receivers_csv(path: str | Path, rx_enu_m: ArrayLike, origin_lla: ArrayLike) -> None:
+    """Write receivers as ``lat_deg,lon_deg,height_m`` (inverse of :func:`load_receivers_csv`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output CSV file.
+    rx_enu_m : (n, 3) float
+        Receiver positions in the city frame [m].
+    origin_lla : (3,) float
+        City ENU origin (deg, deg, m).
+    """
+    lla = enu_to_lla(np.asarray(rx_enu_m, dtype=np.float64).reshape(-1, 3), origin_lla)
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(_CSV_COLUMNS)
+        for lat, lon, h in lla:
+            w.writerow([f"{lat:.10f}", f"{lon:.10f}", f"{h:.4f}"])

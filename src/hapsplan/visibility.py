@@ -1,0 +1,491 @@
+"""Line-of-sight (LOS) tests between street receivers and GNSS/HAPS sources.
+
+A link is LOS when the straight segment from the receiver to the source meets no
+occluder of the city model. The production engine is Embree (via ``embreex``) running
+``OCCLUDED`` queries on finite segments; :func:`segment_blocked_by_prisms_exact` is an
+independent float64 reference for 2.5D (extruded-footprint) cities used as the test
+oracle.
+
+Grazing-ray rule
+----------------
+When a segment merely touches a building (it runs along a wall, through a roof edge or a
+corner), whether the link is LOS is not defined by the geometry, and float32 ray tracers
+answer either way depending on rounding (gnss.md, user request 7; Sionna issue #653).
+hapsplan fixes the answer, engine-independently, as follows:
+
+1. Each segment starts :data:`RAY_START_OFFSET_M` (1 mm) from the receiver, towards the
+   source, so a receiver standing on a surface never occludes itself.
+2. For 2.5D cities the occluders are the building prisms *shrunk* by
+   :data:`GRAZE_TOLERANCE_M` (1 cm): footprints are eroded by 1 cm (mitred inward
+   buffer, which stays at least 1 cm inside the original boundary) and roofs are lowered
+   by 1 cm (:func:`graze_shrunk_prisms`).
+
+Any segment that stays outside the interior of the original prisms is therefore at least
+1 cm from every occluder, so a ray that grazes an edge, a corner or a face within that
+tolerance is **LOS**, in every engine. Only segments that penetrate a building by more than
+about 1 cm are NLOS. A 1 cm tolerance is far below the accuracy of any city model
+(footprints simplified to about 1 m) and well above Embree's float32 precision in the local
+frame (about 0.2 mm at 2 km; raytracing.md found float32/float64 disagreements only for
+rays within 1 cm of an edge). The same rule is used by the exact oracle, so both engines
+answer the same question. General meshes (``City.from_mesh``/``from_mitsuba``) cannot be
+eroded robustly; for them only rule 1 applies and a ray within about 0.2 mm of an edge
+may go either way (float32 rounding).
+
+Segments to satellites at 20,000 km are handled exactly: directions and lengths are
+computed in float64 from local coordinates and only then cast to float32; Embree's
+``tfar`` bounds the hit distance and does not enter the intersection arithmetic.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan.geodesy import look_angles
+
+__all__ = [
+    "RAY_START_OFFSET_M",
+    "GRAZE_TOLERANCE_M",
+    "PARALLEL_MIN_RAYS",
+    "DEFAULT_THREADS",
+    "OcclusionEngine",
+    "graze_shrunk_prisms",
+    "los_matrix",
+    "los_pairs",
+    "elevation_mask",
+    "segment_blocked_by_prisms_exact",
+]
+
+#: Distance [m] from the receiver at which every segment starts (grazing rule 1).
+RAY_START_OFFSET_M = 1.0e-3
+#: Erosion of 2.5D occluders [m]: footprints buffered inward and roofs lowered by this
+#: much, so that segments touching a building within this tolerance are LOS (rule 2).
+GRAZE_TOLERANCE_M = 1.0e-2
+#: Batches with at least this many rays are split over threads (embreex releases the GIL).
+PARALLEL_MIN_RAYS = 20_000
+#: Default number of threads for large batches: 2, or 1 on a single-core machine.
+DEFAULT_THREADS = max(1, min(2, os.cpu_count() or 1))
+#: Work items per thread when a batch is split (balances LOS rays, which traverse the whole
+#: scene, against NLOS rays, which stop at the first hit).
+_CHUNKS_PER_THREAD = 4
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(n_threads: int) -> ThreadPoolExecutor:
+    """A process-wide thread pool of ``n_threads`` workers, created on first use."""
+    pool = _POOLS.get(n_threads)
+    if pool is None:
+        pool = _POOLS[n_threads] = ThreadPoolExecutor(
+            max_workers=n_threads, thread_name_prefix="hapsplan-embree"
+        )
+    return pool
+
+
+def _f32(a: ArrayLike) -> NDArray[np.float32]:
+    """A C-contiguous, writeable float32 array (what embreex's buffers require)."""
+    arr = np.ascontiguousarray(a, dtype=np.float32)
+    return arr if arr.flags.writeable else arr.copy()
+
+
+class OcclusionEngine:
+    """Embree occlusion queries against one static triangle mesh.
+
+    The mesh is copied once into an Embree scene as float32 vertices. Keep coordinates
+    local (the city's ENU frame, metres about a nearby origin) so float32 resolves about
+    0.2 mm.
+
+    Parameters
+    ----------
+    vertices_m : (V, 3) float
+        Vertex positions in the local frame [m].
+    faces : (F, 3) int
+        Vertex indices of each triangle.
+    n_threads : int, optional
+        Threads used for batches of at least :data:`PARALLEL_MIN_RAYS` rays. Defaults to
+        :data:`DEFAULT_THREADS`. Results do not depend on it.
+
+    Notes
+    -----
+    Uses ``embreex.rtcore_scene.EmbreeScene.run(origins, dirs, dists=lengths,
+    query='OCCLUDED')``, which returns ``0`` for an occluded ray and ``-1`` for a free one
+    (checked against embreex 4.4). The query stops at the first hit and honours the finite
+    segment length ``dists``. A mesh without triangles is valid and occludes nothing.
+    """
+
+    def __init__(self, vertices_m: ArrayLike, faces: ArrayLike, *, n_threads: int | None = None):
+        from embreex import mesh_construction, rtcore_scene
+
+        v = np.asarray(vertices_m, dtype=np.float64).reshape(-1, 3)
+        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        if not np.all(np.isfinite(v)):
+            raise ValueError("occlusion mesh has non-finite vertex coordinates")
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            raise ValueError("occlusion mesh has face indices outside the vertex array")
+        self.n_threads = DEFAULT_THREADS if n_threads is None else max(1, int(n_threads))
+        self.n_triangles = len(f)
+        if len(f):
+            self._scene = rtcore_scene.EmbreeScene()
+            # Kept on the engine so the geometry lives as long as the scene.
+            self._mesh = mesh_construction.TriangleMesh(
+                self._scene, v.astype(np.float32), f.astype(np.int32)
+            )
+        else:
+            self._scene = None
+            self._mesh = None
+
+    def _run(self, o: np.ndarray, d: np.ndarray, L: np.ndarray) -> np.ndarray:
+        return self._scene.run(o, d, dists=L, query="OCCLUDED") >= 0
+
+    def occluded(
+        self,
+        origins_m: ArrayLike,
+        directions_unit: ArrayLike,
+        lengths_m: ArrayLike,
+        *,
+        n_threads: int | None = None,
+    ) -> NDArray[np.bool_]:
+        """Whether each segment ``origin + t * direction, 0 <= t <= length`` hits the mesh.
+
+        Parameters
+        ----------
+        origins_m : (R, 3) float
+            Segment starts [m] in the mesh frame.
+        directions_unit : (R, 3) float
+            Unit directions [-] (computed in float64 by the caller, cast here).
+        lengths_m : (R,) float
+            Segment lengths [m]; ``np.inf`` for a half-line.
+        n_threads : int, optional
+            Overrides the engine's thread count for this call.
+
+        Returns
+        -------
+        (R,) bool
+            True where the segment is occluded.
+        """
+        o32 = _f32(origins_m).reshape(-1, 3)
+        d32 = _f32(directions_unit).reshape(-1, 3)
+        n = len(o32)
+        L32 = _f32(np.broadcast_to(np.asarray(lengths_m, dtype=np.float32), (n,)))
+        if self._scene is None or n == 0:
+            return np.zeros(n, dtype=bool)
+        threads = self.n_threads if n_threads is None else max(1, int(n_threads))
+        if threads == 1 or n < PARALLEL_MIN_RAYS:
+            return self._run(o32, d32, L32)
+        out = np.empty(n, dtype=bool)
+        n_chunks = threads * _CHUNKS_PER_THREAD
+        bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
+
+        def work(k: int) -> None:
+            s = slice(bounds[k], bounds[k + 1])
+            out[s] = self._run(o32[s], d32[s], L32[s])
+
+        list(_pool(threads).map(work, range(n_chunks)))
+        return out
+
+
+def _segments(
+    rx_enu_m: NDArray[np.float64], src_enu_m: NDArray[np.float64], start_offset_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Offset segment starts, unit directions and remaining lengths, in float64.
+
+    A zero-length segment gets direction 0 and length ``-start_offset_m``.
+    """
+    d = src_enu_m - rx_enu_m
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    inv = np.divide(1.0, dist, out=np.zeros_like(dist), where=dist > 0.0)
+    d *= inv[:, None]
+    origins = d * start_offset_m
+    origins += rx_enu_m
+    return origins, d, dist - start_offset_m
+
+
+def _as_points(a: ArrayLike, name: str) -> NDArray[np.float64]:
+    p = np.asarray(a, dtype=np.float64)
+    if p.ndim == 1:
+        p = p[None, :]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {np.shape(a)}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name} has non-finite coordinates")
+    return p
+
+
+def los_pairs(
+    engine: OcclusionEngine,
+    rx_enu_m: ArrayLike,
+    src_enu_m: ArrayLike,
+    *,
+    n_threads: int | None = None,
+) -> NDArray[np.bool_]:
+    """Elementwise LOS between receiver ``i`` and source ``i``.
+
+    Parameters
+    ----------
+    engine : OcclusionEngine
+        Occluders in the same ENU frame.
+    rx_enu_m : (R, 3) float
+        Receiver positions [m].
+    src_enu_m : (R, 3) float
+        Source positions [m] (a HAPS at 20 km, a satellite at 20,000 km, or a point in
+        the city).
+    n_threads : int, optional
+        Threads for large batches; the answer does not depend on it.
+
+    Returns
+    -------
+    (R,) bool
+        True = line of sight: the finite segment receiver -> source (started
+        :data:`RAY_START_OFFSET_M` off the receiver) meets no occluder. A source closer than
+        that offset is LOS.
+    """
+    rx = _as_points(rx_enu_m, "rx_enu_m")
+    src = _as_points(src_enu_m, "src_enu_m")
+    if rx.shape != src.shape:
+        raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
+    n = len(rx)
+    threads = engine.n_threads if n_threads is None else max(1, int(n_threads))
+    if threads == 1 or n < PARALLEL_MIN_RAYS:
+        return _los_serial(engine, rx, src)
+    # Split the whole pipeline (float64 set-up, cast, Embree) over the threads.
+    out = np.empty(n, dtype=bool)
+    n_chunks = threads * _CHUNKS_PER_THREAD
+    bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
+
+    def work(k: int) -> None:
+        s = slice(bounds[k], bounds[k + 1])
+        out[s] = _los_serial(engine, rx[s], src[s])
+
+    list(_pool(threads).map(work, range(n_chunks)))
+    return out
+
+
+def _los_serial(
+    engine: OcclusionEngine, rx: NDArray[np.float64], src: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """LOS of pairs on the calling thread."""
+    origins, u, length = _segments(rx, src, RAY_START_OFFSET_M)
+    live = length > 0.0
+    if live.all():
+        return ~engine.occluded(origins, u, length, n_threads=1)
+    los = np.ones(len(rx), dtype=bool)
+    if np.any(live):
+        los[live] = ~engine.occluded(origins[live], u[live], length[live], n_threads=1)
+    return los
+
+
+def los_matrix(
+    engine: OcclusionEngine,
+    rx_enu_m: ArrayLike,
+    src_enu_m: ArrayLike,
+    *,
+    n_threads: int | None = None,
+) -> NDArray[np.bool_]:
+    """LOS between every receiver and every source.
+
+    Parameters
+    ----------
+    engine : OcclusionEngine
+        Occluders in the same ENU frame.
+    rx_enu_m : (N, 3) float
+        Receiver positions [m].
+    src_enu_m : (M, 3) float
+        Source positions [m].
+    n_threads : int, optional
+        Threads for large batches; the answer does not depend on it.
+
+    Returns
+    -------
+    (N, M) bool
+        True = line of sight (see :func:`los_pairs`).
+    """
+    rx = _as_points(rx_enu_m, "rx_enu_m")
+    src = _as_points(src_enu_m, "src_enu_m")
+    n, m = len(rx), len(src)
+    rr = np.broadcast_to(rx[:, None, :], (n, m, 3)).reshape(-1, 3)
+    ss = np.broadcast_to(src[None, :, :], (n, m, 3)).reshape(-1, 3)
+    return los_pairs(engine, rr, ss, n_threads=n_threads).reshape(n, m)
+
+
+def elevation_mask(
+    rx_ecef_m: ArrayLike, src_ecef_m: ArrayLike, mask_deg: float
+) -> NDArray[np.bool_]:
+    """Whether each source is at or above the elevation mask of each receiver.
+
+    Parameters
+    ----------
+    rx_ecef_m : (N, 3) float
+        Receiver ECEF positions [m].
+    src_ecef_m : (M, 3) float
+        Source ECEF positions [m].
+    mask_deg : float
+        Elevation mask [deg].
+
+    Returns
+    -------
+    (N, M) bool
+        ``el >= mask_deg``, the geometric elevation taken from each receiver's own geodetic
+        up (:func:`hapsplan.geodesy.look_angles`).
+    """
+    el_deg = look_angles(rx_ecef_m, src_ecef_m)[..., 1]
+    return el_deg >= mask_deg
+
+
+def graze_shrunk_prisms(
+    footprints: Sequence[shapely.Polygon],
+    base_m: ArrayLike,
+    heights_m: ArrayLike,
+    tolerance_m: float = GRAZE_TOLERANCE_M,
+) -> tuple[tuple[shapely.Polygon, ...], NDArray[np.float64], NDArray[np.float64]]:
+    """Erode 2.5D prisms for the grazing rule (module docstring, rule 2).
+
+    Parameters
+    ----------
+    footprints : sequence of shapely.Polygon
+        Footprints in the ENU plane [m].
+    base_m, heights_m : (K,) float
+        Prism bottom (ENU up) and height above it [m].
+    tolerance_m : float
+        Erosion [m]. Zero returns the input unchanged.
+
+    Returns
+    -------
+    footprints : tuple of shapely.Polygon
+        Footprints buffered inward by ``tolerance_m`` (mitred joins, so every point stays at
+        least ``tolerance_m`` inside the original). An eroded footprint that splits gives
+        several polygons; one thinner than ``2 * tolerance_m`` disappears.
+    base_m, heights_m : (K',) float
+        Bottoms and heights (roofs lowered by ``tolerance_m``) of the returned polygons [m].
+    """
+    base = np.asarray(base_m, dtype=np.float64)
+    height = np.asarray(heights_m, dtype=np.float64)
+    if tolerance_m == 0.0:
+        return tuple(footprints), base.copy(), height.copy()
+    shrunk = shapely.buffer(
+        np.asarray(list(footprints), dtype=object), -tolerance_m, join_style="mitre"
+    )
+    parts, index = shapely.get_parts(shrunk, return_index=True)
+    keep = (shapely.get_type_id(parts) == 3) & (shapely.area(parts) > 0.0)
+    parts, index = parts[keep], index[keep]
+    h = height[index] - tolerance_m
+    ok = h > 0.0
+    return tuple(parts[ok]), base[index][ok], h[ok]
+
+
+def _prism_edges(
+    footprints: Sequence[shapely.Polygon],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Ring edges (a, b) of all footprints, and the footprint of each edge."""
+    rings, ring_poly = shapely.get_rings(
+        np.asarray(list(footprints), dtype=object), return_index=True
+    )
+    coords, ring_of = shapely.get_coordinates(rings, return_index=True)
+    # Consecutive coordinates of one (closed) ring form an edge.
+    same = ring_of[1:] == ring_of[:-1]
+    a = coords[:-1][same]
+    b = coords[1:][same]
+    return a, b, ring_poly[ring_of[:-1][same]]
+
+
+def segment_blocked_by_prisms_exact(
+    rx_enu_m: ArrayLike,
+    src_enu_m: ArrayLike,
+    footprints: Sequence[shapely.Polygon],
+    base_m: ArrayLike,
+    heights_m: ArrayLike,
+    *,
+    graze_tolerance_m: float = GRAZE_TOLERANCE_M,
+    ray_start_offset_m: float = RAY_START_OFFSET_M,
+    max_pairs: int = 2_000_000,
+) -> NDArray[np.bool_]:
+    """Exact float64 reference: is each receiver-source segment blocked by 2.5D prisms?
+
+    Pure numpy, vectorised over segments x wall edges in chunks; independent of Embree
+    (slow: about 10^4-10^5 segments/s; use it as a test oracle and for tiny cities).
+
+    A segment ``P(t) = p0 + t (p1 - p0), 0 <= t <= 1`` is blocked iff it
+
+    * crosses a wall rectangle ``edge x [base, base + height]`` (2D segment-segment
+      intersection, then ``base <= z(t) <= top``), or
+    * passes through the roof polygon of a prism (``z(t) = top`` at a point inside the
+      footprint, by the crossing-number test), which catches segments that end inside a
+      building.
+
+    The receiver must be outside every building. The grazing rule of this module is applied
+    first (start offset, eroded prisms), so the answer matches
+    :class:`OcclusionEngine` on the mesh of :func:`graze_shrunk_prisms`.
+
+    Parameters
+    ----------
+    rx_enu_m, src_enu_m : (R, 3) float
+        Segment ends, receiver then source [m].
+    footprints : sequence of shapely.Polygon
+        Original (un-eroded) footprints in the ENU plane [m], holes allowed.
+    base_m, heights_m : (K,) float
+        Prism bottoms (ENU up) and heights [m].
+    graze_tolerance_m : float
+        Erosion of the prisms [m] (:data:`GRAZE_TOLERANCE_M`).
+    ray_start_offset_m : float
+        Start offset of each segment [m] (:data:`RAY_START_OFFSET_M`).
+    max_pairs : int
+        Segment x edge pairs evaluated per chunk (memory bound).
+
+    Returns
+    -------
+    (R,) bool
+        True where the segment is blocked (NLOS).
+    """
+    rx = _as_points(rx_enu_m, "rx_enu_m")
+    src = _as_points(src_enu_m, "src_enu_m")
+    if rx.shape != src.shape:
+        raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
+    fps, base, height = graze_shrunk_prisms(footprints, base_m, heights_m, graze_tolerance_m)
+    blocked = np.zeros(len(rx), dtype=bool)
+    if not fps:
+        return blocked
+    origins, u, length = _segments(rx, src, ray_start_offset_m)
+    live = np.flatnonzero(length > 0.0)
+    p0 = origins[live]
+    dvec = u[live] * length[live, None]  # p1 - p0
+    a, b, poly = _prism_edges(fps)
+    e = b - a
+    lo = base[poly]
+    hi = base[poly] + height[poly]
+    n_poly = len(fps)
+    # Edges are grouped by footprint in order, so reduceat sums each footprint's edges.
+    first_edge = np.searchsorted(poly, np.arange(n_poly))
+    ey_nonzero = e[:, 1] != 0.0
+    inv_ey = np.where(ey_nonzero, 1.0 / np.where(ey_nonzero, e[:, 1], 1.0), 0.0)
+    step = max(1, max_pairs // max(1, len(a)))
+    # Divisions by zero (parallel edges, level segments) give inf/nan that the masks drop.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for i0 in range(0, len(live), step):
+            s = slice(i0, i0 + step)
+            q0 = p0[s][:, None, :]  # (r, 1, 3)
+            dq = dvec[s][:, None, :]
+            # Walls: solve q0 + t d = a + w e in the plane.
+            denom = dq[..., 0] * e[:, 1] - dq[..., 1] * e[:, 0]
+            ax = a[:, 0] - q0[..., 0]
+            ay = a[:, 1] - q0[..., 1]
+            t = (ax * e[:, 1] - ay * e[:, 0]) / denom
+            w = (ax * dq[..., 1] - ay * dq[..., 0]) / denom
+            z = q0[..., 2] + t * dq[..., 2]
+            wall = (denom != 0.0) & (t >= 0.0) & (t <= 1.0) & (w >= 0.0) & (w <= 1.0)
+            wall &= (z >= lo) & (z <= hi)
+            hit = wall.any(axis=1)
+            # Roofs: the point where the segment reaches each prism's roof plane.
+            tr = (hi - q0[..., 2]) / dq[..., 2]
+            tr_ok = (dq[..., 2] != 0.0) & (tr >= 0.0) & (tr <= 1.0)
+            qx = q0[..., 0] + tr * dq[..., 0]
+            qy = q0[..., 1] + tr * dq[..., 1]
+            straddle = (a[:, 1] > qy) != (b[:, 1] > qy)
+            x_cross = a[:, 0] + (qy - a[:, 1]) * e[:, 0] * inv_ey
+            crossing = straddle & (qx < x_cross) & tr_ok
+            parity = np.add.reduceat(crossing.astype(np.int32), first_edge, axis=1) % 2
+            hit |= (parity == 1).any(axis=1)
+            blocked[live[s]] = hit
+    return blocked

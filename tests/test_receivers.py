@@ -1,0 +1,151 @@
+"""Receiver placement tests: ROI, seeded street sampling, CSV input/output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from shapely import box
+
+from hapsplan.city import City
+from hapsplan.geodesy import lla_to_enu
+from hapsplan.receivers import (
+    WALL_STREET_ROI_LLA,
+    WALL_STREET_ROI_MARGIN_M,
+    ReceiverError,
+    load_receivers_csv,
+    region_center_lla,
+    roi_polygon_enu,
+    sample_street_receivers,
+    save_receivers_csv,
+)
+
+
+@pytest.fixture(scope="module")
+def wall_street():
+    city = City.wall_street()
+    return city, roi_polygon_enu(WALL_STREET_ROI_LLA, city.origin_lla)
+
+
+def test_default_roi_is_interior_street_canyon(wall_street):
+    city, roi = wall_street
+    x0, y0, x1, y1 = shapely.total_bounds(np.asarray(city.footprints_enu_m))
+    rx0, ry0, rx1, ry1 = roi.bounds
+    margin = min(rx0 - x0, ry0 - y0, x1 - rx1, y1 - ry1)
+    assert margin == pytest.approx(WALL_STREET_ROI_MARGIN_M, abs=2.0)
+    street_share = 1 - roi.intersection(city.footprint_union).area / roi.area
+    assert 0.3 < street_share < 0.5
+    # Deep canyon: the buildings touching the ROI are tall.
+    touching = shapely.intersects(np.asarray(city.footprints_enu_m), roi)
+    assert np.median(city.heights_m[touching]) > 80.0
+    # p_c lies inside the ROI, on the ground plane of the origin.
+    pc = region_center_lla(WALL_STREET_ROI_LLA, city.origin_lla)
+    pc_enu = lla_to_enu(pc, city.origin_lla)
+    assert roi.contains(shapely.Point(pc_enu[:2]))
+    assert abs(pc_enu[2]) < 1e-6
+    assert pc[0] == pytest.approx(40.70663, abs=1e-4) and pc[1] == pytest.approx(
+        -74.00983, abs=1e-4
+    )
+
+
+def test_sampling_is_seeded_and_on_streets(wall_street):
+    city, roi = wall_street
+    a = sample_street_receivers(city, 200, roi, seed=7)
+    b = sample_street_receivers(city, 200, roi, seed=7)
+    c = sample_street_receivers(city, 200, roi, seed=8)
+    assert a.shape == (200, 3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    pts = shapely.points(a[:, :2])
+    assert shapely.contains(roi, pts).all()
+    dist = shapely.distance(city.footprint_union, pts)
+    assert dist.min() >= 2.0
+    # Heights: 1.5 m above the base of the nearest footprint.
+    nearest = shapely.STRtree(np.asarray(city.footprints_enu_m)).query_nearest(
+        pts, all_matches=False
+    )[1]
+    np.testing.assert_allclose(a[:, 2], city.base_m[nearest] + 1.5)
+    # Uniform over the street area: both halves of the ROI (along Wall St) get receivers.
+    cx = roi.centroid.x
+    assert 0.25 < np.mean(a[:, 0] < cx) < 0.75
+    # A larger clearance is honoured too.
+    far = sample_street_receivers(city, 50, roi, clearance_m=5.0, height_m=2.0, seed=1)
+    assert shapely.distance(city.footprint_union, shapely.points(far[:, :2])).min() >= 5.0
+
+
+def test_sampling_errors(wall_street):
+    city, roi = wall_street
+    with pytest.raises(ReceiverError, match="within .* m of the city model's edge"):
+        sample_street_receivers(city, 10, roi, margin_m=500.0)
+    edge = box(-920, -660, -800, -560)
+    with pytest.raises(ReceiverError, match="model's edge"):
+        sample_street_receivers(city, 10, edge)
+    small = City.from_footprints([box(-50, -50, 50, 50)], [20.0], city.origin_lla)
+    with pytest.raises(ReceiverError, match="no street area"):
+        sample_street_receivers(small, 5, box(-10, -10, 10, 10), margin_m=0.0)
+    ring = City.from_footprints(
+        [box(-300, -300, 300, 300).difference(box(-1, -1, 1, 1))], [20.0], city.origin_lla
+    )
+    # The courtyard of a ring building is not a street.
+    with pytest.raises(ReceiverError, match="only 0 of 5"):
+        sample_street_receivers(
+            ring, 5, box(-2, -2, 2, 2), clearance_m=0.1, margin_m=0.0, max_batches=3
+        )
+    open_city = City.from_footprints([box(0, 0, 1, 1)], [5.0], city.origin_lla)
+    with pytest.raises(ReceiverError, match="model's edge"):
+        sample_street_receivers(open_city, 5, box(10, 10, 20, 20))
+
+
+def test_csv_round_trip(tmp_path, wall_street):
+    city, roi = wall_street
+    rx = sample_street_receivers(city, 25, roi, seed=3)
+    path = tmp_path / "rx.csv"
+    save_receivers_csv(path, rx, city.origin_lla)
+    header = path.read_text().splitlines()[0]
+    assert header == "lat_deg,lon_deg,height_m"
+    back = load_receivers_csv(path, city.origin_lla)
+    np.testing.assert_allclose(back, rx, atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    "text,problem",
+    [
+        ("lat,lon,h\n40.7,-74.0,1.5\n", "lacks the header column"),
+        (
+            "lat_deg,lon_deg,height_m\n40.7,-74.0,1.5\n40.7,east,1.5\n",
+            "line 3 has a non-numeric value",
+        ),
+        ("lat_deg,lon_deg,height_m\n40.7,-74.0\n", "line 2 has the wrong number of fields"),
+        ("lat_deg,lon_deg,height_m\n40.7,-74.0,1.5,9\n", "line 2 has the wrong number of fields"),
+        ("lat_deg,lon_deg,height_m\n95,-74.0,1.5\n", "line 2 has an invalid coordinate"),
+        ("lat_deg,lon_deg,height_m\nnan,-74.0,1.5\n", "line 2 has an invalid coordinate"),
+        ("lat_deg,lon_deg,height_m\n", "has no receivers"),
+        ("", "lacks the header column"),
+    ],
+)
+def test_csv_errors(tmp_path, text, problem):
+    path = tmp_path / "rx.csv"
+    path.write_text(text)
+    with pytest.raises(ReceiverError, match=problem) as exc:
+        load_receivers_csv(path, [40.7, -74.0, 0.0])
+    assert "rx.csv" in str(exc.value)
+
+
+def test_csv_extra_columns_and_blank_lines(tmp_path):
+    path = tmp_path / "rx.csv"
+    path.write_text("name,lat_deg,lon_deg,height_m\na,40.7,-74.0,1.5\n\nb,40.7001,-74.0,2.5\n")
+    rx = load_receivers_csv(path, [40.7, -74.0, 0.0])
+    assert rx.shape == (2, 3)
+    assert rx[1, 1] == pytest.approx(11.1, abs=0.1)
+    assert rx[1, 2] == pytest.approx(2.5, abs=0.01)
+    with pytest.raises(ReceiverError, match="does not exist"):
+        load_receivers_csv(tmp_path / "missing.csv", [40.7, -74.0, 0.0])
+
+
+def test_roi_validation():
+    with pytest.raises(ReceiverError, match="at least 3"):
+        roi_polygon_enu([(40.7, -74.0), (40.71, -74.0)], [40.7, -74.0, 0.0])
+    with pytest.raises(ReceiverError, match="simple polygon"):
+        roi_polygon_enu(
+            [(40.70, -74.0), (40.71, -73.99), (40.70, -73.99), (40.71, -74.0)], [40.7, -74.0, 0.0]
+        )

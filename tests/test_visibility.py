@@ -1,0 +1,355 @@
+"""LOS engine tests: analytic scenes, the grazing rule, and Embree vs the exact oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely import Polygon, box
+
+from hapsplan import visibility as vis
+from hapsplan.city import City
+from hapsplan.geodesy import enu_to_ecef, look_angles
+from hapsplan.visibility import (
+    GRAZE_TOLERANCE_M,
+    OcclusionEngine,
+    elevation_mask,
+    graze_shrunk_prisms,
+    segment_blocked_by_prisms_exact,
+)
+
+ORIGIN = np.array([40.7066, -74.0098, 0.0])
+RX_H = 1.5
+
+
+def city_of(polys, heights, base=None) -> City:
+    return City.from_footprints(polys, heights, ORIGIN, base_m=base)
+
+
+def los_both(city: City, rx, src) -> tuple[np.ndarray, np.ndarray]:
+    """LOS of pairs from Embree and from the exact oracle."""
+    rx = np.atleast_2d(rx).astype(float)
+    src = np.atleast_2d(src).astype(float)
+    emb = city.los_pairs(rx, src)
+    ora = ~segment_blocked_by_prisms_exact(
+        rx, src, city.footprints_enu_m, city.base_m, city.heights_m
+    )
+    return emb, ora
+
+
+def far_source(rx, az_deg, el_deg, range_m):
+    az, el = np.radians(az_deg), np.radians(el_deg)
+    u = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+    return np.asarray(rx) + range_m * u
+
+
+# ------------------------------------------------------------------ analytic scenes
+
+
+@pytest.mark.parametrize("range_m", [20e3, 2.02e7])  # a HAPS and a GNSS satellite
+@pytest.mark.parametrize("d_m,height_m", [(10.0, 20.0), (25.0, 120.0)])
+def test_single_box_elevation_threshold(range_m, d_m, height_m):
+    """A receiver d m in front of a wall of height H sees sources above atan((H-h)/d)."""
+    city = city_of([box(d_m, -200, d_m + 30, 200)], [height_m])
+    rx = np.array([0.0, 0.0, RX_H])
+    el_thr = math.degrees(math.atan((height_m - RX_H) / d_m))
+    el = np.arange(0.25, 90.0, 0.25)
+    el = el[np.abs(el - el_thr) > 0.2]
+    src = far_source(rx, 90.0, el, range_m)
+    emb, ora = los_both(city, np.repeat(rx[None], len(el), 0), src)
+    expected = el > el_thr
+    assert expected.any() and (~expected).any()
+    np.testing.assert_array_equal(emb, expected)
+    np.testing.assert_array_equal(ora, expected)
+    # Facing away from the wall: everything is visible.
+    src_w = far_source(rx, 270.0, el, range_m)
+    assert city.los_pairs(np.repeat(rx[None], len(el), 0), src_w).all()
+
+
+def test_street_canyon_masks():
+    """Symmetric canyon of width w and height H, receiver offset from the centre line."""
+    w, height, offset = 20.0, 60.0, 3.0
+    west = box(-w / 2 - 40, -1000, -w / 2, 1000)
+    east = box(w / 2, -1000, w / 2 + 40, 1000)
+    city = city_of([west, east], [height, height])
+    rx = np.array([offset, 0.0, RX_H])
+    rng = np.random.default_rng(3)
+    az = rng.uniform(0, 360, 4000)
+    el = rng.uniform(0.5, 89.5, 4000)
+    src = far_source(rx, az, el, 20e3)
+    s = np.sin(np.radians(az))
+    # The wall plane is reached at horizontal distance dx / |sin az| (dx to the east or west
+    # wall); the hit is at y <= 1000 for every direction kept below.
+    dx = np.where(s > 0, w / 2 - offset, w / 2 + offset)
+    tan_mask = (height - RX_H) * np.abs(s) / dx
+    el_mask = np.degrees(np.arctan(tan_mask))
+    keep = (np.abs(el - el_mask) > 0.3) & (
+        dx / np.maximum(np.abs(s), 1e-9) * np.abs(np.cos(np.radians(az))) < 900
+    )
+    emb, ora = los_both(city, np.repeat(rx[None], keep.sum(), 0), src[keep])
+    expected = el[keep] > el_mask[keep]
+    np.testing.assert_array_equal(emb, expected)
+    np.testing.assert_array_equal(ora, expected)
+    # Cross-street masks: atan(H / (w/2 -+ offset)).
+    for az_deg, half in ((90.0, w / 2 - offset), (270.0, w / 2 + offset)):
+        thr = math.degrees(math.atan((height - RX_H) / half))
+        src2 = far_source(rx, az_deg, np.array([thr - 0.3, thr + 0.3]), 20e3)
+        np.testing.assert_array_equal(city.los_pairs(np.stack([rx, rx]), src2), [False, True])
+    # Along the street: LOS at every elevation, even 0.5 deg.
+    el_a = np.linspace(0.5, 89.0, 50)
+    for az_deg in (0.0, 180.0):
+        src3 = far_source(rx, az_deg, el_a, 20e3)
+        emb3, ora3 = los_both(city, np.repeat(rx[None], 50, 0), src3)
+        assert emb3.all() and ora3.all()
+
+
+def test_finite_segments_to_point_sources():
+    """A point source in front of a wall is LOS; behind it or inside the building is NLOS."""
+    city = city_of([box(10, -50, 12, 50)], [30.0])
+    rx = np.array([0.0, 0.0, RX_H])
+    src = np.array(
+        [
+            [5.0, 0.0, 5.0],  # in front: LOS
+            [9.0, 0.0, 25.0],  # in front, high: LOS
+            [20.0, 0.0, 5.0],  # behind the wall: NLOS
+            [11.0, 0.0, 5.0],  # inside the building: NLOS
+            [20.0, 0.0, 200.0],  # behind, but the segment clears the roof: LOS
+            [-30.0, 0.0, 10.0],  # the other way: LOS
+        ]
+    )
+    expected = [True, True, False, False, True, True]
+    emb, ora = los_both(city, np.repeat(rx[None], len(src), 0), src)
+    np.testing.assert_array_equal(emb, expected)
+    np.testing.assert_array_equal(ora, expected)
+    # A segment that enters through the roof (from a high start to a point inside) is NLOS:
+    # only the oracle's roof test and Embree's roof triangles can see it.
+    high = np.array([[0.0, 0.0, 100.0], [0.0, 0.0, 100.0]])
+    inside = np.array([[11.5, 0.0, 25.0], [11.5, 0.0, 40.0]])  # (the roof is at 30 m)
+    emb, ora = los_both(city, high, inside)
+    np.testing.assert_array_equal(emb, [False, True])
+    np.testing.assert_array_equal(ora, [False, True])
+    # The receiver itself as source, and a source 0.5 mm away: LOS (within the start offset).
+    assert city.los_pairs(rx[None], rx[None]).all()
+    assert city.los_pairs(rx[None], rx[None] + [0.0005, 0.0, 0.0]).all()
+
+
+def test_los_matrix_matches_pairs():
+    city = city_of([box(10, -50, 12, 50), box(-40, 5, -20, 30)], [30.0, 80.0])
+    rng = np.random.default_rng(0)
+    rx = np.column_stack([rng.uniform(-15, 5, 7), rng.uniform(-40, 0, 7), np.full(7, RX_H)])
+    src = far_source(np.zeros(3), rng.uniform(0, 360, 9), rng.uniform(5, 85, 9), 20e3)
+    m = city.los(rx, src)
+    assert m.shape == (7, 9)
+    pairs = city.los_pairs(np.repeat(rx, 9, 0), np.tile(src, (7, 1))).reshape(7, 9)
+    np.testing.assert_array_equal(m, pairs)
+
+
+# ------------------------------------------------------------------ grazing rule
+
+
+def test_grazing_rule_edges_faces_corners():
+    """Rays that only touch a building are LOS; rays entering it by > 1 cm are NLOS."""
+    height = 20.0
+    city = city_of([box(10, -50, 30, 50)], [height])
+    rx = np.array([0.0, 0.0, RX_H])
+    edge = np.array([10.0, 0.0, height])  # a point on the near roof edge
+    u = (edge - rx) / np.linalg.norm(edge - rx)
+    cases = {
+        # exactly through the roof edge, to a far source: LOS by the rule
+        "roof edge": (rx, rx + 20e3 * u, True),
+        # 5 cm below that edge: the segment enters the wall by > 1 cm
+        "below edge": (
+            rx,
+            rx + 20e3 * (edge - [0, 0, 0.05] - rx) / np.linalg.norm(edge - [0, 0, 0.05] - rx),
+            False,
+        ),
+        # along the wall face x = 10, outside the building's y-range at both ends
+        "along face": (np.array([10.0, -60.0, RX_H]), np.array([10.0, 60.0, 15.0]), True),
+        # 5 cm inside the wall face
+        "into face": (np.array([10.05, -60.0, RX_H]), np.array([10.05, 60.0, 15.0]), False),
+        # through the vertical corner edge (10, -50) only, horizontally
+        "corner": (np.array([0.0, -40.0, 5.0]), np.array([20.0, -60.0, 5.0]), True),
+        # the same line shifted 5 cm into the building cuts the corner
+        "cut corner": (np.array([0.05, -39.95, 5.0]), np.array([20.05, -59.95, 5.0]), False),
+        # along the roof plane, exactly at roof height
+        "roof plane": (np.array([0.0, 0.0, height]), np.array([40.0, 0.0, height]), True),
+        # 5 cm below the roof plane
+        "below roof": (
+            np.array([0.0, 0.0, height - 0.05]),
+            np.array([40.0, 0.0, height - 0.05]),
+            False,
+        ),
+    }
+    rx_a = np.array([c[0] for c in cases.values()])
+    src_a = np.array([c[1] for c in cases.values()])
+    expected = np.array([c[2] for c in cases.values()])
+    emb, ora = los_both(city, rx_a, src_a)
+    for name, e, o, want in zip(cases, emb, ora, expected, strict=True):
+        assert e == want, f"embree, {name}"
+        assert o == want, f"oracle, {name}"
+    # Deterministic: the same answer every time, threads or not.
+    for _ in range(5):
+        np.testing.assert_array_equal(city.los_pairs(rx_a, src_a), emb)
+    many_rx = np.tile(rx_a, (5000, 1))
+    many_src = np.tile(src_a, (5000, 1))
+    one = vis.los_pairs(city.engine, many_rx, many_src, n_threads=1)
+    two = vis.los_pairs(city.engine, many_rx, many_src, n_threads=2)
+    np.testing.assert_array_equal(one, np.tile(expected, 5000))
+    np.testing.assert_array_equal(two, one)
+
+
+def test_start_offset_lets_receivers_on_surfaces_see_away():
+    """On a raw (un-eroded) mesh, a receiver on a wall or roof sees the open side (rule 1)."""
+    ref = city_of([box(10, -50, 30, 50)], [20.0])
+    eng = OcclusionEngine(ref.vertices_enu_m, ref.faces)
+    rx = np.array([[10.0, 0.3, 5.0], [10.0, 0.0, 20.0], [20.0, 0.1, 20.0]])  # face, edge, roof
+    src = np.array([[-100.0, 0.0, 50.0], [-100.0, 0.0, 50.0], [20.0, 0.0, 500.0]])
+    assert vis.los_pairs(eng, rx, src).all()
+    # ... but not through the building.
+    assert not vis.los_pairs(eng, rx[:1], [[100.0, 0.0, 6.0]]).any()
+
+
+def test_graze_shrunk_prisms_keeps_tolerance():
+    rng = np.random.default_rng(5)
+    polys = [
+        Polygon([(0, 0), (10, 0), (10, 10), (5, 10), (5, 5), (0, 5)]),  # L-shape (reflex)
+        Polygon([(0, 0), (20, 0), (20, 20), (0, 20)], [[(5, 5), (15, 5), (15, 15), (5, 15)]]),
+        Polygon([(0, 0), (30, 0), (30, 0.015), (0, 0.015)]),  # thinner than 2 cm: vanishes
+        shapely.affinity.rotate(Polygon([(0, 0), (8, 1), (9, 9), (4, 6), (1, 9)]), 17),
+    ]
+    polys += [
+        shapely.convex_hull(shapely.multipoints(rng.uniform(0, 30, (12, 2)))) for _ in range(5)
+    ]
+    base = np.arange(len(polys), dtype=float)
+    heights = np.full(len(polys), 10.0)
+    fps, b, h = graze_shrunk_prisms(polys, base, heights)
+    assert len(fps) == len(polys) - 1
+    np.testing.assert_allclose(h, 10.0 - GRAZE_TOLERANCE_M)
+    kept = [p for p in polys if p.area > 0.5]
+    for orig, shrunk in zip(kept, fps, strict=True):
+        assert orig.contains(shrunk)
+        assert orig.boundary.distance(shrunk.boundary) >= GRAZE_TOLERANCE_M * (1 - 1e-9)
+    np.testing.assert_array_equal(b, np.delete(base, 2))
+
+
+# ------------------------------------------------------------------ random city vs oracle
+
+
+def random_city(n_boxes: int, seed: int) -> City:
+    rng = np.random.default_rng(seed)
+    polys, heights = [], []
+    while len(polys) < n_boxes:
+        cx, cy = rng.uniform(-500, 500, 2)
+        w, d = rng.uniform(8, 45, 2)
+        p = shapely.affinity.rotate(
+            box(cx - w / 2, cy - d / 2, cx + w / 2, cy + d / 2), rng.uniform(0, 90)
+        )
+        if any(p.buffer(3.0).intersects(q) for q in polys):
+            continue
+        polys.append(p)
+        heights.append(float(np.clip(rng.lognormal(np.log(35), 0.7), 8, 250)))
+    base = rng.uniform(0, 4, n_boxes)
+    return city_of(polys, heights, base)
+
+
+def street_points(city: City, n: int, seed: int, extent=450.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    grown = city.footprint_union.buffer(0.5)
+    out = []
+    while len(out) < n:
+        xy = rng.uniform(-extent, extent, 2)
+        if not grown.contains(shapely.Point(xy)):
+            out.append([*xy, rng.uniform(1.0, 3.0)])
+    return np.array(out)
+
+
+def test_embree_matches_exact_oracle_on_random_city():
+    city = random_city(200, seed=11)
+    rx = street_points(city, 200, seed=12)
+    rng = np.random.default_rng(13)
+    sats = far_source(np.zeros(3), rng.uniform(0, 360, 20), rng.uniform(5, 90, 20), 2.02e7)
+    haps_az = rng.uniform(0, 360, 30)
+    haps_d = rng.uniform(0, 100e3, 30)
+    haps = np.column_stack(
+        [
+            haps_d * np.sin(np.radians(haps_az)),
+            haps_d * np.cos(np.radians(haps_az)),
+            rng.uniform(18e3, 22e3, 30),
+        ]
+    )
+    drones = np.column_stack(
+        [rng.uniform(-400, 400, 10), rng.uniform(-400, 400, 10), rng.uniform(20, 300, 10)]
+    )
+    src = np.vstack([sats, haps, drones])
+    n, m = len(rx), len(src)
+    emb = city.los(rx, src)
+    ora = ~segment_blocked_by_prisms_exact(
+        np.repeat(rx, m, 0),
+        np.tile(src, (n, 1)),
+        city.footprints_enu_m,
+        city.base_m,
+        city.heights_m,
+    ).reshape(n, m)
+    disagreements = int(np.sum(emb != ora))
+    assert disagreements == 0, f"{disagreements} of {n * m} rays disagree"
+    # The scene is a real test: a good share of both answers.
+    assert 0.2 < emb.mean() < 0.9
+    assert 0.05 < emb[:, 20:50].mean() < 0.95  # HAPS
+
+
+def test_threads_do_not_change_answers():
+    city = random_city(60, seed=2)
+    rx = street_points(city, 300, seed=3)
+    rng = np.random.default_rng(4)
+    src = far_source(np.zeros(3), rng.uniform(0, 360, 100), rng.uniform(5, 90, 100), 20e3)
+    rr = np.repeat(rx, 100, 0)
+    ss = np.tile(src, (300, 1))  # 30,000 pairs: above PARALLEL_MIN_RAYS
+    assert len(rr) >= vis.PARALLEL_MIN_RAYS
+    a = vis.los_pairs(city.engine, rr, ss, n_threads=1)
+    b = vis.los_pairs(city.engine, rr, ss, n_threads=2)
+    c = vis.los_pairs(city.engine, rr, ss, n_threads=3)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, c)
+    o, u, L = vis._segments(rr, ss, vis.RAY_START_OFFSET_M)
+    np.testing.assert_array_equal(
+        city.engine.occluded(o, u, L, n_threads=1), city.engine.occluded(o, u, L, n_threads=2)
+    )
+    assert 0.1 < a.mean() < 0.95
+
+
+def test_engine_on_empty_mesh_and_bad_input():
+    eng = OcclusionEngine(np.zeros((0, 3)), np.zeros((0, 3), dtype=int))
+    assert not eng.occluded(np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1)), np.ones(3)).any()
+    with pytest.raises(ValueError, match="non-finite"):
+        OcclusionEngine(np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])
+    with pytest.raises(ValueError, match="outside"):
+        OcclusionEngine(np.eye(3), [[0, 1, 3]])
+    city = city_of([box(0, 0, 1, 1)], [1.0])
+    with pytest.raises(ValueError, match="shape"):
+        city.los(np.zeros((2, 2)), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="must match"):
+        city.los_pairs(np.zeros((2, 3)), np.zeros((3, 3)))
+
+
+# ------------------------------------------------------------------ elevation mask
+
+
+def test_elevation_mask_against_geodesy():
+    rx_lla = np.array([[40.7066, -74.0098, 5.0], [40.71, -74.0, 30.0], [-33.9, 151.2, 10.0]])
+    rx_ecef = np.array([enu_to_ecef([0, 0, 0], o) for o in rx_lla])
+    # Sources placed in each receiver's own ENU frame just above / below 10 deg, plus a
+    # common far satellite.
+    src = []
+    for o in rx_lla:
+        for el in (10.01, 9.99):
+            src.append(enu_to_ecef(far_source(np.zeros(3), 45.0, el, 20e3), o))
+    src.append(enu_to_ecef([0.0, 0.0, 2.02e7], rx_lla[0]))
+    src = np.array(src)
+    mask = elevation_mask(rx_ecef, src, 10.0)
+    el = look_angles(rx_ecef, src)[..., 1]
+    np.testing.assert_array_equal(mask, el >= 10.0)
+    for i in range(3):
+        assert mask[i, 2 * i] and not mask[i, 2 * i + 1]
+    assert mask[0, -1] and mask[1, -1] and not mask[2, -1]
