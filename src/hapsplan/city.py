@@ -30,7 +30,7 @@ import json
 import math
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -720,7 +720,13 @@ class City:
         """
         ref = resources.files("hapsplan") / "data" / "city" / WALL_STREET_GEOJSON
         with resources.as_file(ref) as path:
-            return cls.from_geojson(path, origin_lla)
+            city = cls.from_geojson(path, origin_lla)
+        # name the embedded data, not the install location
+        source = (
+            f"embedded Wall Street model: {WALL_STREET_GEOJSON} "
+            f"(NYC OTI / NYC Open Data, {city.n_buildings} buildings)"
+        )
+        return replace(city, source=source)
 
     @classmethod
     def from_osm(

@@ -90,7 +90,7 @@ class CityConfig(_Section):
         description="Region of interest as (lat, lon) vertices; empty = the Wall Street corridor.",
     )
     margin_m: float = Field(
-        100.0, ge=0.0, description="Least distance from the ROI to the model's edge [m]."
+        150.0, ge=0.0, description="Least distance from the ROI to the model's edge [m]."
     )
 
     _check_source = field_validator("source")(_existing_path)
