@@ -11,8 +11,10 @@ from __future__ import annotations
 import base64
 import json
 import re
+import stat
 import subprocess
 import sys
+import tempfile
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from types import SimpleNamespace
@@ -292,6 +294,8 @@ def test_write_all_writes_the_expected_files(run):
     expected |= {"report.html", "view3d.html"}
     assert {p.name for p in run.written} == expected
     assert all(p.parent == run.dir and p.stat().st_size > 0 for p in run.written)
+    # readable like any file the user creates (temporary files of mkstemp are 0600)
+    assert {stat.S_IMODE(p.stat().st_mode) for p in run.written} == {report._file_mode()}
     assert not list(run.dir.glob(".*.tmp"))
 
 
@@ -351,21 +355,20 @@ def test_regenerate_needs_a_run_folder(tmp_path):
         report.regenerate(tmp_path)
 
 
-def test_importing_report_selects_no_backend():
+def test_report_uses_no_pyplot_and_selects_no_backend():
     code = (
-        "import sys, hapsplan, hapsplan.report\n"
+        "import sys, numpy as np, hapsplan, hapsplan.report as r\n"
         "assert 'matplotlib' not in sys.modules, 'matplotlib imported at import time'\n"
         "assert 'plotly' not in sys.modules\n"
+        "g = np.arange(3)\n"
+        "h = r.History(g, g, np.array([3, 2, 2]), np.array([25.0, 21, 19]),\n"
+        "              np.array([False, False, True]), {2: np.array([np.nan, 21, 19])})\n"
+        "r.save_figure(r.fig_count_over_generations(h), __import__('pathlib').Path(sys.argv[1]))\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_figures_leave_pyplot_alone(run):
-    report.fig_count_over_generations(run.history)
-    assert (
-        "matplotlib.pyplot" not in sys.modules
-        or not __import__("matplotlib.pyplot").pyplot.get_fignums()
-    )
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sys.executable, "-c", code, str(Path(tmp) / "f")], check=True)
+        assert (Path(tmp) / "f.png").stat().st_size > 0
 
 
 @pytest.mark.slow

@@ -1495,12 +1495,20 @@ def _parse_time(text: str) -> datetime:
 
 
 # =========================================================================== saving
+def _file_mode() -> int:
+    """Permissions of a newly created file under the current umask (``mkstemp`` uses 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write bytes atomically: a temporary file in the same folder, then a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _file_mode())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -1938,6 +1946,7 @@ def write_view3d(
     )
     path = Path(path)
     atomic_write_text(path, text)
+    os.chmod(path, _file_mode())  # readable like any other output (mkstemp makes it 0600)
     return path
 
 
@@ -1998,7 +2007,7 @@ def _stats_row(label: Any, stats: Mapping[str, Any] | None, lowest: Any) -> list
         _fmt(lowest, 2),
         _fmt(s.get("rms_m"), 2),
         _fmt(s.get("std_m"), 2),
-        _fmt(s.get("cv"), 3) if unob == 0 else "n/a",
+        _fmt(s.get("cv"), 3) if unob == 0 and s.get("cv") is not None else "n/a",
         _fmt(s.get("median_m"), 2),
         _fmt(s.get("p95_m"), 2),
         _fmt(s.get("worst_m"), 2),
@@ -2248,6 +2257,7 @@ def write_report_html(
     parts.append("</body></html>\n")
     path = Path(path)
     atomic_write_text(path, "\n".join(parts))
+    os.chmod(path, _file_mode())  # readable like any other output (mkstemp makes it 0600)
     return path
 
 
