@@ -567,3 +567,34 @@ def to_commented_toml(config: RunConfig) -> str:
     for key in type(config).model_fields:
         _emit_section(getattr(config, key), key, lines)
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def config_reference_markdown() -> str:
+    """The configuration reference as Markdown tables, generated from the models.
+
+    README.md embeds this text between ``<!-- config-reference -->`` markers; a test keeps
+    the two identical, so the documentation cannot drift from the code.
+    """
+    lines: list[str] = []
+
+    def section(model: type[BaseModel], name: str, default: BaseModel) -> None:
+        doc = (model.__doc__ or "").strip().splitlines()[0]
+        lines.extend([f"**`[{name}]`** {doc}", "", "| key | default | meaning |", "|---|---|---|"])
+        nested = []
+        for key, info in model.model_fields.items():
+            value = getattr(default, key)
+            if isinstance(value, BaseModel):
+                nested.append((type(value), f"{name}.{key}", value))
+                continue
+            dumped = default.model_dump(mode="json", include={key}).get(key)
+            shown = "empty" if value is None else f"`{_toml_value(dumped)}`"
+            lines.append(f"| `{key}` | {shown} | {info.description or ''} |")
+        lines.append("")
+        for sub in nested:
+            section(*sub)
+
+    config = RunConfig()
+    for key in RunConfig.model_fields:
+        value = getattr(config, key)
+        section(type(value), key, value)
+    return "\n".join(lines).rstrip() + "\n"
