@@ -482,6 +482,7 @@ def build_scenario(config: RunConfig):
             "orbits": constellation.source,
             "systems": list(oc.systems),
             "epochs_utc": [e.isoformat() for e in epochs],
+            "roi_lla": roi_lla.tolist(),
         },
     )
 
