@@ -38,6 +38,8 @@ __all__ = [
     "load_config",
     "parse_config",
     "build_scenario",
+    "load_city",
+    "load_orbits",
     "to_commented_toml",
 ]
 
@@ -299,25 +301,40 @@ class ErrorsConfig(_Section):
 
 
 class OptimizerConfig(_Section):
-    """The modified ASDNSGA-II (paper Table II); unset values come from the preset."""
+    """The modified ASDNSGA-II: the paper's Table II, and the preset's algorithm switches."""
 
-    preset: Literal["paper", "robust"] = Field("paper", description="Parameter preset.")
+    preset: Literal["paper", "robust"] = Field(
+        "paper",
+        description="'paper' follows Algorithm 1 literally; 'robust' mutates per gene, "
+        "removes duplicate offspring and adds a rare +-1 count step (see docs/design.md).",
+    )
     seed: int = Field(1, ge=0, description="Seed of the optimiser (receivers have their own).")
-    population: int | None = Field(None, ge=4, le=100_000, description="N_pop (even).")
-    generations: int | None = Field(None, ge=1, le=1_000_000, description="N_g.")
-    crossover_probability: float | None = Field(None, ge=0.0, le=1.0, description="p_c.")
-    mutation_probability: float | None = Field(None, ge=0.0, le=1.0, description="p_m.")
-    eta_crossover: float | None = Field(None, gt=0.0, description="SBX distribution index eta_c.")
-    eta_mutation: float | None = Field(None, gt=0.0, description="PM distribution index eta_m.")
+    population: int = Field(50, ge=4, le=100_000, description="N_pop (even).")
+    generations: int = Field(100, ge=1, le=1_000_000, description="N_g.")
+    crossover_probability: float = Field(0.9, ge=0.0, le=1.0, description="p_c per pair.")
+    mutation_probability: float = Field(0.01, ge=0.0, le=1.0, description="p_m.")
+    eta_crossover: float = Field(20.0, gt=0.0, description="SBX distribution index eta_c.")
+    eta_mutation: float = Field(20.0, gt=0.0, description="PM distribution index eta_m.")
     threshold_m: float = Field(20.0, gt=0.0, description="CRLB threshold tau [m].")
-    d_dec_threshold: float | None = Field(None, ge=0.0, description="d_dec^th.")
-    d_obj_threshold: float | None = Field(None, ge=0.0, description="d_obj^th.")
-    blx_alpha: float | None = Field(None, ge=0.0, description="BLX-alpha alpha.")
+    d_dec_threshold: float = Field(0.5, ge=0.0, description="d_dec^th (SBX only above it).")
+    d_obj_threshold: float = Field(0.5, ge=0.0, description="d_obj^th (SBX only above it).")
+    blx_alpha: float = Field(0.5, ge=0.0, description="BLX-alpha alpha (not in the paper).")
+    mutation: Literal["per_pair", "per_gene"] | None = Field(
+        None,
+        description="What p_m gates: one draw per parent pair (Algorithm 1) or each gene; "
+        "empty = the preset's (paper: per_pair, robust: per_gene).",
+    )
+    eliminate_duplicates: bool | None = Field(
+        None, description="Re-mate offspring identical to others; empty = the preset's."
+    )
+    count_step_prob: float | None = Field(
+        None, ge=0.0, le=1.0, description="Chance of a +-1 count step per child; empty = preset's."
+    )
 
     @field_validator("population")
     @classmethod
-    def _even(cls, value: int | None) -> int | None:
-        if value is not None and value % 2:
+    def _even(cls, value: int) -> int:
+        if value % 2:
             raise ValueError("the population must be even (parents are paired)")
         return value
 
@@ -420,8 +437,23 @@ def load_config(path: str | Path) -> RunConfig:
 
 
 # --------------------------------------------------------------------------- building
-def build_scenario(config: RunConfig):
-    """Build the :class:`hapsplan.scenario.Scenario` a configuration describes."""
+def build_scenario(config: RunConfig, *, city=None, constellation=None):
+    """Build the :class:`hapsplan.scenario.Scenario` a configuration describes.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The validated configuration.
+    city : City, optional
+        The city ``config.city`` names, already loaded (:func:`load_city`); a sweep worker
+        passes the one it keeps, so its mesh and Embree scene are built once per worker.
+    constellation : optional
+        The orbits ``config.orbits`` names, already loaded (:func:`load_orbits`).
+
+    Returns
+    -------
+    Scenario
+    """
     import numpy as np
 
     from hapsplan import orbits, receivers
@@ -430,7 +462,7 @@ def build_scenario(config: RunConfig):
     from hapsplan.scenario import Scenario
 
     cc = config.city
-    city = _load_city(cc)
+    city = load_city(cc) if city is None else city
     roi_lla = np.asarray(cc.roi_lla if cc.roi_lla is not None else receivers.WALL_STREET_ROI_LLA)
     roi_enu = receivers.roi_polygon_enu(roi_lla, city.origin_lla)
     center_lla = receivers.region_center_lla(roi_lla, city.origin_lla)
@@ -452,10 +484,7 @@ def build_scenario(config: RunConfig):
         rx_source = f"sampled: {rc.count} street points, seed {rc.seed}"
 
     oc = config.orbits
-    if oc.source == "tle" and oc.path is None:
-        constellation = orbits.default_constellation()
-    else:
-        constellation = orbits.load_constellation(oc.source, oc.path, systems=oc.systems)
+    constellation = load_orbits(oc) if constellation is None else constellation
     epochs = oc.resolved_epochs_utc(orbits.DEFAULT_EPOCH_UTC)
     sat_sets = tuple(s.select(oc.systems) for s in constellation.at_many(epochs))
 
@@ -487,7 +516,17 @@ def build_scenario(config: RunConfig):
     )
 
 
-def _load_city(cc: CityConfig):
+def load_orbits(oc: OrbitsConfig):
+    """Load the constellation an ``[orbits]`` section names (not yet at any epoch)."""
+    from hapsplan import orbits
+
+    if oc.source == "tle" and oc.path is None:
+        return orbits.default_constellation()
+    return orbits.load_constellation(oc.source, oc.path, systems=oc.systems)
+
+
+def load_city(cc: CityConfig):
+    """Load the :class:`hapsplan.city.City` a ``[city]`` section names."""
     from hapsplan.city import City
 
     if cc.source is None:
