@@ -201,8 +201,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 130
     best = summary["best"]
     print(
-        f"{summary['outcome']}: {best['count']} HAPS, mean 3D CRLB {best['mean_crlb_m']:.2f} m "
-        f"(satellite-only {summary['satellite_only_mean_crlb_m']:.2f} m); "
+        f"{summary['outcome']}: mean 3D CRLB {best['mean_crlb_m']:.2f} m with {best['count']} "
+        f"HAPS (satellite-only {summary['satellite_only_mean_crlb_m']:.2f} m); "
         f"results in {summary['run_dir']}"
     )
     return 0
