@@ -876,11 +876,19 @@ def annd_matrix(
     """
     z = np.asarray(positions_norm, dtype=float)
     c = np.asarray(counts, dtype=np.int64)
-    n_max = z.shape[1]
+    m, n_max = z.shape[0], z.shape[1]
     active = np.arange(n_max)[None, :] < c[:, None]
-    dist = np.linalg.norm(z[:, None, :, None, :] - z[None, :, None, :, :], axis=-1)
-    dist = np.where(active[None, :, None, :], dist, np.inf)
-    nearest = dist.min(axis=3)  # [i, j, k]: HAPS k of i to the nearest HAPS of j
+    # Distances between the distinct active HAPS only (fronts are full of clones), then
+    # gathered per individual: the same subtractions and norms as over all (m, m, N, N) slot
+    # pairs, so the result is bit-identical, at a fraction of the work and memory.
+    points, slot = np.unique(z[active].reshape(-1, 3), axis=0, return_inverse=True)
+    n_pts = len(points)
+    dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
+    dist[:n_pts, :n_pts] = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    slots = np.full((m, n_max), n_pts)
+    slots[active] = slot.reshape(-1)
+    to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
+    nearest = np.ascontiguousarray(to_nearest[slots].transpose(0, 2, 1))  # [i, j, k]
     nearest = np.where(active[:, None, :], nearest, 0.0)
     total = nearest.sum(axis=2)
     if aggregation not in ("mean", "sum"):
