@@ -168,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=5, help="independent seeds per method")
     p.add_argument("--budget", type=int, help="unique evaluations per run (default: the preset's)")
     p.add_argument("--receivers", type=int, help="number of street receivers")
+    p.add_argument("--preset", choices=["paper", "robust"], help="optimiser preset")
     p.add_argument("--out", type=Path, help="folder for compare.csv (default: runs/compare-<ts>)")
     p.set_defaults(func=_cmd_compare)
 
