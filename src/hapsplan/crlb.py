@@ -64,19 +64,64 @@ def fisher_sums(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.fl
     wx, wy, wz = w * ux, w * uy, w * uz
     return np.stack(
         [
-            w.sum(-1),
-            wx.sum(-1),
-            wy.sum(-1),
-            wz.sum(-1),
-            (wx * ux).sum(-1),
-            (wy * uy).sum(-1),
-            (wz * uz).sum(-1),
-            (wx * uy).sum(-1),
-            (wx * uz).sum(-1),
-            (wy * uz).sum(-1),
+            _sum_last_axis(w),
+            _sum_last_axis(wx),
+            _sum_last_axis(wy),
+            _sum_last_axis(wz),
+            _sum_last_axis(wx * ux),
+            _sum_last_axis(wy * uy),
+            _sum_last_axis(wz * uz),
+            _sum_last_axis(wx * uy),
+            _sum_last_axis(wx * uz),
+            _sum_last_axis(wy * uz),
         ],
         axis=-1,
     )
+
+
+#: Longest last axis that :func:`_sum_last_axis` adds slice by slice (numpy's per-row
+#: overhead is amortised over longer rows), and the rows it adds per block (cache-sized).
+_SLICED_SUM_MAX = 16
+_SLICED_SUM_BLOCK = 4096
+
+
+def _sum_last_axis(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a.sum(axis=-1)``, bit for bit, faster when the last axis is short.
+
+    numpy reduces each row of a contiguous last axis with its pairwise summation: for ``n < 8``
+    terms a left-to-right sum, for ``8 <= n <= 128`` eight interleaved partial sums combined as
+    ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and then the ``n % 8`` leftover
+    terms, all added to the identity ``0.0``. Over many short rows (candidates x receivers x a
+    few links) numpy pays a call per row; the same additions done across rows, one slice of
+    the last axis at a time (in cache-sized blocks of rows), give the same bits in a handful of
+    vectorised operations (``tests/test_fast_paths.py`` checks this against ``a.sum(-1)``,
+    signed zeros included). Arrays that are not C-contiguous, rows longer than
+    :data:`_SLICED_SUM_MAX` and small batches go to ``a.sum(-1)``.
+    """
+    n = a.shape[-1] if a.ndim else 0
+    rows = a.size // n if n else 0
+    # Rows that numpy would not reduce contiguously, or too few to pay: numpy itself.
+    if n == 0 or n > _SLICED_SUM_MAX or rows < 64 * n or not a.flags.c_contiguous:
+        return a.sum(axis=-1)
+    flat = a.reshape(rows, n)
+    out = np.empty(rows)
+    for start in range(0, rows, _SLICED_SUM_BLOCK):
+        block = flat[start : start + _SLICED_SUM_BLOCK]
+        if n < 8:
+            res = -0.0 + block[:, 0]
+            for i in range(1, n):
+                res += block[:, i]
+        else:
+            r = [block[:, j].copy() for j in range(8)]
+            top = n - n % 8
+            for i in range(8, top, 8):
+                for j in range(8):
+                    r[j] += block[:, i + j]
+            res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+            for i in range(top, n):
+                res += block[:, i]
+        np.add(0.0, res, out=out[start : start + len(block)])
+    return out.reshape(a.shape[:-1])
 
 
 def fisher_matrix(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.float64]:
