@@ -47,6 +47,18 @@ TimeAggregate = Literal["mean", "max", "p95"]
 _LINKS_PER_CHUNK = 400_000
 
 
+def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.linalg.norm(d, axis=-1)`` of 3-vectors, bit for bit, without its temporaries.
+
+    numpy's norm is ``sqrt(add.reduce(d * d, axis=-1))`` and its reduction of three terms adds
+    left to right, so ``sqrt((x*x + y*y) + z*z)`` is the same number; elementwise on strided
+    views it skips the conjugate copy and the short per-row reduction
+    (``tests/test_fast_paths.py`` checks it against ``np.linalg.norm``).
+    """
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    return np.sqrt((x * x + y * y) + z * z)
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """Everything needed to evaluate the average 3D CRLB of a HAPS configuration.
@@ -256,14 +268,18 @@ class Scenario:
         haps_city = self.region_to_city_enu(haps)  # (C, K, 3)
         rx = self.receivers_enu_m
         d = haps_city[:, None, :, :] - rx[None, :, None, :]  # (C, N, K, 3)
-        rng = np.linalg.norm(d, axis=-1)
+        rng = _norm_last_axis(d)
         unit = d / np.where(rng > 0, rng, 1.0)[..., None]
         sin_el = np.einsum("cnkj,nj->cnk", unit, self._receiver_up_city)
         visible = (sin_el >= np.sin(np.radians(self.elevation_mask_deg))) & act[:, None, :]
-        los = np.zeros_like(visible)
-        idx = np.nonzero(visible)
-        if idx[0].size:
-            los[idx] = self.city.los_pairs(rx[idx[1]], haps_city[idx[0], idx[2]])
+        los = np.zeros(visible.shape, dtype=bool)
+        flat = np.flatnonzero(visible)  # C order, as np.nonzero
+        if flat.size:
+            n_rx = rx.shape[0]
+            cand, rest = np.divmod(flat, n_rx * n_slots)
+            rx_index, slot = np.divmod(rest, n_slots)
+            src = np.take(haps_city.reshape(-1, 3), cand * n_slots + slot, axis=0)
+            los.reshape(-1)[flat] = self.city.los_pairs(np.take(rx, rx_index, axis=0), src)
         return {"unit": unit, "visible": visible, "los": los}
 
     def crlb_batch_m(
