@@ -47,3 +47,56 @@ def test_annd_matrix_bit_identical_to_all_pairs_formula(aggregation):
         ref = _annd_reference(z, c, aggregation)
         got = annd_matrix(z, c, aggregation)
         assert got.tobytes() == ref.tobytes()
+
+
+def _adversarial(rng, shape):
+    a = rng.standard_normal(shape) * 10.0 ** rng.integers(-10, 11, shape)
+    a[rng.random(shape) < 0.2] = 0.0
+    a[rng.random(shape) < 0.1] = -0.0
+    return a
+
+
+@pytest.mark.parametrize("n", [*range(1, 41), 64, 127, 128, 129, 200])
+def test_sum_last_axis_bit_identical_to_numpy(n):
+    from hapsplan.crlb import _sum_last_axis
+
+    rng = np.random.default_rng(n)
+    a = _adversarial(rng, (64 * n + 17, n))
+    a[:5] = -0.0  # rows of negative zeros only
+    assert _sum_last_axis(a).tobytes() == a.sum(-1).tobytes()
+    b = a.reshape(-1, 1, n)
+    assert _sum_last_axis(b).tobytes() == b.sum(-1).tobytes()
+
+
+def test_sum_last_axis_falls_back_for_other_layouts():
+    from hapsplan.crlb import _sum_last_axis
+
+    rng = np.random.default_rng(0)
+    a = _adversarial(rng, (12, 3000))
+    for view in (a.T, a[:, ::2].T, np.asfortranarray(a.T), a[:0], a[:1, :1]):
+        assert _sum_last_axis(view).tobytes() == view.sum(-1).tobytes()
+
+
+def test_fisher_sums_bit_identical_to_plain_sums():
+    from hapsplan.crlb import fisher_sums
+
+    rng = np.random.default_rng(5)
+    for shape in [(50, 100, 8), (20, 300, 3), (5000, 31), (7, 9, 1)]:
+        u = rng.standard_normal(shape + (3,))
+        u /= np.linalg.norm(u, axis=-1, keepdims=True)
+        w = np.where(rng.random(shape) < 0.4, 0.0, rng.choice([1 / 49, 1 / 900], shape))
+        ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+        wx, wy, wz = w * ux, w * uy, w * uz
+        terms = [w, wx, wy, wz, wx * ux, wy * uy, wz * uz, wx * uy, wx * uz, wy * uz]
+        ref = np.stack([t.sum(-1) for t in terms], axis=-1)
+        assert fisher_sums(u, w).tobytes() == ref.tobytes()
+
+
+def test_norm_last_axis_bit_identical_to_numpy_norm():
+    from hapsplan.scenario import _norm_last_axis
+
+    rng = np.random.default_rng(2)
+    d = _adversarial(rng, (40, 50, 8, 3))
+    assert _norm_last_axis(d).tobytes() == np.linalg.norm(d, axis=-1).tobytes()
+    flat = _adversarial(rng, (100_000, 3))
+    assert _norm_last_axis(flat).tobytes() == np.linalg.norm(flat, axis=-1).tobytes()
