@@ -39,7 +39,7 @@ computed in float64 from local coordinates and only then cast to float32; Embree
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -67,12 +67,16 @@ RAY_START_OFFSET_M = 1.0e-3
 #: much, so that segments touching a building within this tolerance are LOS (rule 2).
 GRAZE_TOLERANCE_M = 1.0e-2
 #: Batches with at least this many rays are split over threads (embreex releases the GIL).
-PARALLEL_MIN_RAYS = 20_000
+#: One candidate batch of the default run is about 20,000 rays; below a few thousand the
+#: hand-off to a worker costs more than it saves.
+PARALLEL_MIN_RAYS = 4_096
 #: Default number of threads for large batches: 2, or 1 on a single-core machine.
 DEFAULT_THREADS = max(1, min(2, os.cpu_count() or 1))
 #: Work items per thread when a batch is split (balances LOS rays, which traverse the whole
 #: scene, against NLOS rays, which stop at the first hit).
 _CHUNKS_PER_THREAD = 4
+#: Smallest work item when a batch is split [rays] (keeps the per-item overhead small).
+_MIN_CHUNK_RAYS = 2_048
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 
 
@@ -84,6 +88,33 @@ def _pool(n_threads: int) -> ThreadPoolExecutor:
             max_workers=n_threads, thread_name_prefix="hapsplan-embree"
         )
     return pool
+
+
+def _split_over_threads(n: int, threads: int, work: Callable[[slice], None]) -> None:
+    """Run ``work(chunk)`` over contiguous chunks of ``range(n)`` on ``threads`` threads.
+
+    The calling thread is one of them and the others come from a process-wide pool, so a
+    batch costs one hand-off per extra thread. Chunks are taken from a shared queue, so a thread
+    that drew cheap (occluded) rays takes more chunks. The chunks cover ``range(n)`` exactly
+    once, so the result does not depend on ``threads``.
+    """
+    n_chunks = max(threads, min(threads * _CHUNKS_PER_THREAD, n // _MIN_CHUNK_RAYS))
+    bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
+    queue = iter(range(n_chunks))  # next() on a range iterator is atomic under the GIL
+
+    def drain() -> None:
+        for k in queue:
+            work(slice(int(bounds[k]), int(bounds[k + 1])))
+
+    helpers = [_pool(threads - 1).submit(drain) for _ in range(threads - 1)]
+    try:
+        drain()
+    finally:
+        for f in helpers:
+            # A helper that has not started (its pool is busy, e.g. when called from a worker
+            # of that pool) is cancelled: the queue is already empty, and waiting could hang.
+            if not f.cancel():
+                f.result()
 
 
 def _f32(a: ArrayLike) -> NDArray[np.float32]:
@@ -177,14 +208,11 @@ class OcclusionEngine:
         if threads == 1 or n < PARALLEL_MIN_RAYS:
             return self._run(o32, d32, L32)
         out = np.empty(n, dtype=bool)
-        n_chunks = threads * _CHUNKS_PER_THREAD
-        bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
 
-        def work(k: int) -> None:
-            s = slice(bounds[k], bounds[k + 1])
+        def work(s: slice) -> None:
             out[s] = self._run(o32[s], d32[s], L32[s])
 
-        list(_pool(threads).map(work, range(n_chunks)))
+        _split_over_threads(n, threads, work)
         return out
 
 
@@ -253,14 +281,11 @@ def los_pairs(
         return _los_serial(engine, rx, src)
     # Split the whole pipeline (float64 set-up, cast, Embree) over the threads.
     out = np.empty(n, dtype=bool)
-    n_chunks = threads * _CHUNKS_PER_THREAD
-    bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
 
-    def work(k: int) -> None:
-        s = slice(bounds[k], bounds[k + 1])
+    def work(s: slice) -> None:
         out[s] = _los_serial(engine, rx[s], src[s])
 
-    list(_pool(threads).map(work, range(n_chunks)))
+    _split_over_threads(n, threads, work)
     return out
 
 
