@@ -7,6 +7,8 @@ clones, shared points, garbage in unused slots, signed zeros, mixed magnitudes.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -129,3 +131,25 @@ def test_split_over_threads_from_a_worker_of_its_own_pool_does_not_hang():
         return hits
 
     assert (_pool(1).submit(nested).result(timeout=30) == 1).all()
+
+
+@pytest.mark.parametrize("preset", ["paper", "robust"])
+def test_projecting_only_changed_children_gives_the_same_run(preset):
+    from hapsplan.optimize import ASDNSGA2, OptimizerSettings
+    from hapsplan.region import HapsRegion
+
+    class ProjectAll(ASDNSGA2):
+        def _project(self, counts, pos, rows=None):
+            return super()._project(counts, pos, None)
+
+    def objective(haps, active):
+        n = active.sum(axis=1)
+        return 60.0 / (1.0 + n) + np.abs(haps[..., :2]).sum(axis=(1, 2)) / (1e5 * n)
+
+    region = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
+    settings = OptimizerSettings.preset(preset, population=20, generations=6)
+    states = []
+    for cls in (ASDNSGA2, ProjectAll):
+        opt = cls(objective, region, settings, seed=3)
+        states.append(json.dumps(opt.run().state.to_dict()))  # NaN-safe comparison
+    assert states[0] == states[1]

@@ -1517,10 +1517,19 @@ class ASDNSGA2:
         return _sanitize(values)
 
     def _project(
-        self, counts: NDArray[np.int64], pos: NDArray[np.float64]
+        self,
+        counts: NDArray[np.int64],
+        pos: NDArray[np.float64],
+        rows: NDArray[np.bool_] | None = None,
     ) -> tuple[NDArray[np.float64], int]:
         active = self._active(counts)
         out = np.where(active[..., None], pos, 0.0)
+        if rows is not None:
+            # Rows left unchanged since their last projection are fixed points of the
+            # (idempotent) projection: only the other rows need it; same result.
+            active = active & rows[:, None]
+            if not active.any():
+                return out, 0
         before = out[active]
         after = self.region.project(before)
         out[active] = after
@@ -1662,7 +1671,8 @@ class ASDNSGA2:
         stats["sbx_children"] += int(np.count_nonzero(sbx_a[crossed])) + int(
             np.count_nonzero(sbx_b[crossed])
         )
-        child_pos, moved = self._project(child_counts, child_pos)
+        # Children of pairs that were not crossed are copies of (projected) parents.
+        child_pos, moved = self._project(child_counts, child_pos, np.repeat(crossed, 2))
         stats["projected_positions"] += moved
 
         if s.mutation == "per_pair":
@@ -1673,7 +1683,7 @@ class ASDNSGA2:
             child_counts, child_pos, eligible, s, self._box, rng, fresh
         )
         stats["mutated_children"] += int(np.count_nonzero(mutated))
-        child_pos, moved = self._project(child_counts, child_pos)
+        child_pos, moved = self._project(child_counts, child_pos, mutated)
         stats["projected_positions"] += moved
         return child_counts[:n_children], child_pos[:n_children]
 
