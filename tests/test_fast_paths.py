@@ -36,6 +36,8 @@ def test_annd_matrix_bit_identical_to_all_pairs_formula(aggregation):
     rng = np.random.default_rng(7)
     for trial in range(400):
         m, n_max = int(rng.integers(1, 30)), int(rng.integers(1, 10))
+        if trial % 40 == 0:  # a large front (repeated points are collapsed first)
+            m, n_max = int(rng.integers(70, 120)), 8
         c = rng.integers(1, n_max + 1, m)
         z = rng.random((m, n_max, 3)) * 10.0 ** rng.integers(-3, 4)
         if trial % 3 == 0:  # a front full of clones
@@ -49,6 +51,36 @@ def test_annd_matrix_bit_identical_to_all_pairs_formula(aggregation):
         ref = _annd_reference(z, c, aggregation)
         got = annd_matrix(z, c, aggregation)
         assert got.tobytes() == ref.tobytes()
+
+
+def _nds_reference(f):
+    f = np.where(np.isnan(f), np.inf, f)
+    le = np.all(f[:, None, :] <= f[None, :, :], axis=2)
+    lt = np.any(f[:, None, :] < f[None, :, :], axis=2)
+    dominates = le & lt
+    n_dominators = dominates.sum(axis=0)
+    ranks = np.zeros(len(f), dtype=np.int64)
+    current = np.flatnonzero(n_dominators == 0)
+    rank = 1
+    while current.size:
+        ranks[current] = rank
+        n_dominators = n_dominators - dominates[current].sum(axis=0)
+        n_dominators[ranks > 0] = -1
+        current = np.flatnonzero(n_dominators == 0)
+        rank += 1
+    return ranks
+
+
+def test_fast_non_dominated_sort_matches_reduction_formula():
+    from hapsplan.optimize import fast_non_dominated_sort
+
+    rng = np.random.default_rng(1)
+    for trial in range(200):
+        n, m = int(rng.integers(1, 120)), int(rng.integers(1, 4))
+        f = np.round(rng.random((n, m)) * 5.0, int(rng.integers(0, 3)))  # many ties
+        f[rng.random((n, m)) < 0.05] = np.inf
+        f[rng.random((n, m)) < 0.05] = np.nan
+        np.testing.assert_array_equal(fast_non_dominated_sort(f), _nds_reference(f))
 
 
 def _adversarial(rng, shape):

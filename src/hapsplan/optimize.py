@@ -650,11 +650,12 @@ def crossover_pairs(
     op_s, op_l = np.where(swap, sb, sa), np.where(swap, sa, sb)
 
     x_l_al = np.zeros_like(x_l)
-    norm = _normalise if settings.normalize_distances else (lambda x, _b: x)
+    # Distance coordinates of all pairs at once (elementwise, so the same values per pair).
+    z_s, z_l = x_s, x_l
+    if settings.normalize_distances:
+        z_s, z_l = _normalise(x_s, box), _normalise(x_l, box)
     for k in range(k_pairs):
-        order = align_positions(
-            norm(x_s[k, : c_s[k]], box), norm(x_l[k, : c_l[k]], box), settings.alignment, rng
-        )
+        order = align_positions(z_s[k, : c_s[k]], z_l[k, : c_l[k]], settings.alignment, rng)
         x_l_al[k, : c_l[k]] = x_l[k, order]
 
     # Unused slots are crossed too (fixed-shape arrays, their children are discarded); give
@@ -835,8 +836,14 @@ def fast_non_dominated_sort(objectives: ArrayLike) -> NDArray[np.int64]:
     if f.ndim != 2:
         raise ValueError("objectives must be (P, M)")
     n = f.shape[0]
-    le = np.all(f[:, None, :] <= f[None, :, :], axis=2)
-    lt = np.any(f[:, None, :] < f[None, :, :], axis=2)
+    # One (P, P) comparison per objective (the same booleans as np.all / np.any over a
+    # length-M axis, without numpy's slow short reductions).
+    le = np.ones((n, n), dtype=bool)
+    lt = np.zeros((n, n), dtype=bool)
+    for k in range(f.shape[1]):
+        col = f[:, k]
+        le &= col[:, None] <= col[None, :]
+        lt |= col[:, None] < col[None, :]
     dominates = le & lt
     n_dominators = dominates.sum(axis=0)
     ranks = np.zeros(n, dtype=np.int64)
@@ -849,6 +856,11 @@ def fast_non_dominated_sort(objectives: ArrayLike) -> NDArray[np.int64]:
         current = np.flatnonzero(n_dominators == 0)
         rank += 1
     return ranks
+
+
+#: Fronts with more active HAPS than this have their repeated points collapsed before the
+#: pairwise distances of :func:`annd_matrix` (bounds its memory; below, sorting costs more).
+_ANND_UNIQUE_MIN = 512
 
 
 def annd_matrix(
@@ -878,13 +890,19 @@ def annd_matrix(
     c = np.asarray(counts, dtype=np.int64)
     m, n_max = z.shape[0], z.shape[1]
     active = np.arange(n_max)[None, :] < c[:, None]
-    # Distances between the distinct active HAPS only (fronts are full of clones), then
-    # gathered per individual: the same subtractions and norms as over all (m, m, N, N) slot
-    # pairs, so the result is bit-identical, at a fraction of the work and memory.
-    points, slot = np.unique(z[active].reshape(-1, 3), axis=0, return_inverse=True)
+    # Distances between the active HAPS only (distinct ones when a front is full of clones),
+    # then gathered per individual: the same subtractions and norms as over all (m, m, N, N)
+    # slot pairs, so the result is bit-identical, at a fraction of the work and memory.
+    points = z[active].reshape(-1, 3)
+    if len(points) > _ANND_UNIQUE_MIN:  # many clones: collapse repeated points first
+        points, slot = np.unique(points, axis=0, return_inverse=True)
+    else:
+        slot = np.arange(len(points))
     n_pts = len(points)
     dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
-    dist[:n_pts, :n_pts] = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    diff = points[:, None, :] - points[None, :, :]
+    dx, dy, dz = diff[..., 0], diff[..., 1], diff[..., 2]
+    dist[:n_pts, :n_pts] = np.sqrt((dx * dx + dy * dy) + dz * dz)  # == np.linalg.norm(diff)
     slots = np.full((m, n_max), n_pts)
     slots[active] = slot.reshape(-1)
     to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
