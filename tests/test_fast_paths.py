@@ -75,7 +75,7 @@ def test_fast_non_dominated_sort_matches_reduction_formula():
     from hapsplan.optimize import fast_non_dominated_sort
 
     rng = np.random.default_rng(1)
-    for trial in range(200):
+    for _ in range(200):
         n, m = int(rng.integers(1, 120)), int(rng.integers(1, 4))
         f = np.round(rng.random((n, m)) * 5.0, int(rng.integers(0, 3)))  # many ties
         f[rng.random((n, m)) < 0.05] = np.inf
@@ -185,3 +185,30 @@ def test_projecting_only_changed_children_gives_the_same_run(preset):
         opt = cls(objective, region, settings, seed=3)
         states.append(json.dumps(opt.run().state.to_dict()))  # NaN-safe comparison
     assert states[0] == states[1]
+
+
+def test_generation_record_to_dict_matches_asdict():
+    import dataclasses
+
+    from hapsplan.optimize import GenerationRecord
+
+    rec = GenerationRecord(
+        generation=3,
+        best_count=2,
+        best_f1=17.5,
+        best_feasible=True,
+        lowest_f1_by_count={1: 30.0, 2: 17.5},
+        sbx_fraction=float("nan"),
+        evaluations=200,
+        crossover_children=44,
+        sbx_children=3,
+        mutated_children=1,
+        projected_positions=12,
+        elite_rescued=False,
+        count_histogram={1: 20, 2: 30},
+    )
+    ref = dataclasses.asdict(rec)
+    ref["lowest_f1_by_count"] = {"1": 30.0, "2": 17.5}
+    ref["count_histogram"] = {"1": 20, "2": 30}
+    assert json.dumps(rec.to_dict()) == json.dumps(ref)
+    assert GenerationRecord.from_dict(rec.to_dict()).to_dict().keys() == ref.keys()

@@ -1326,7 +1326,10 @@ class GenerationRecord:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (dict keys as strings)."""
-        d = dataclasses.asdict(self)
+        # Fields are scalars but for the two dicts rebuilt below, so a shallow copy gives
+        # what dataclasses.asdict gives, without its recursive deep copy (a checkpoint
+        # serialises every record of the history after every generation).
+        d = {f.name: getattr(self, f.name) for f in _RECORD_FIELDS}
         d["lowest_f1_by_count"] = {
             str(k): _json_float(v) for k, v in self.lowest_f1_by_count.items()
         }
@@ -1463,6 +1466,9 @@ class _FreshPositions:
             self._buffer = np.concatenate([self._buffer, extra], axis=0)
         out, self._buffer = self._buffer[:k], self._buffer[k:]
         return out
+
+
+_RECORD_FIELDS = dataclasses.fields(GenerationRecord)
 
 
 def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
