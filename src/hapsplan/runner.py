@@ -8,8 +8,12 @@ the scenario's average 3D CRLB and writes, into the run folder:
 * ``history.csv``: one row per generation;
 * ``summary.json``: the result, the per-count statistics and everything needed to rerun it.
 
-Every file is written atomically (a temporary file in the same folder, then a rename), so an
-interrupted run never leaves a half-written result.
+Every file is written atomically (a temporary file in the same folder, flushed to disk, then
+renamed over the target), so an interrupted or killed run never leaves a half-written result:
+``checkpoint.json`` always holds the last complete generation, and ``run --resume`` continues
+from it to exactly the result of an uninterrupted run with the same seed. The optimiser state
+is stored by ``json`` as is (floats by ``repr``; ``inf`` and ``nan`` as ``Infinity`` and
+``NaN``), which is what makes the resumed run bit-identical.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ HISTORY = "history.csv"
 CONFIG = "config.toml"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+_TMP_SUFFIX = ".tmp"
 
 
 class RunInterrupted(Exception):
@@ -62,10 +67,24 @@ class RunInterrupted(Exception):
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
+    """Write ``text`` to ``path`` atomically.
+
+    The text goes to a temporary file in the same folder, is flushed to disk, and the file
+    is renamed over ``path`` (``os.replace``, atomic on POSIX and Windows); the folder entry
+    is then flushed too where the platform allows. A crash or signal at any point leaves
+    either the old file or the new one, never a mix; on an exception the temporary file is
+    removed (a killed process may leave it behind: ``--resume`` deletes such leftovers).
+
+    Parameters
+    ----------
+    path : Path
+        Target file; its folder is created if needed.
+    text : str
+        Contents, written as UTF-8 without newline translation.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for everyone to read
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
@@ -76,6 +95,49 @@ def atomic_write_text(path: Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Flush a folder's entries (makes a rename durable); a no-op where unsupported."""
+    if os.name != "posix":
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _remove_stale_temporaries(run_dir: Path) -> None:
+    """Delete the temporary files a killed writer left in a run folder.
+
+    They are named ``.<target>.<random>.tmp`` (here and in :mod:`hapsplan.report`); the
+    targets themselves are never touched.
+    """
+    for tmp in run_dir.glob(f".*.*{_TMP_SUFFIX}"):
+        if tmp.is_file():
+            tmp.unlink(missing_ok=True)
+
+
+def _absolute_paths(config: RunConfig) -> RunConfig:
+    """The configuration with its input file paths made absolute.
+
+    ``config.toml`` in the run folder is read back relative to that folder (``--resume``,
+    ``hapsplan report``), so a relative input path would name the wrong file there.
+    """
+    updates = {}
+    for section, key in (("city", "source"), ("receivers", "csv"), ("orbits", "path")):
+        sub = getattr(config, section)
+        value = getattr(sub, key)
+        if value is not None and not Path(value).is_absolute():
+            updates[section] = sub.model_copy(update={key: Path(value).resolve()})
+    return config.model_copy(update=updates) if updates else config
 
 
 def default_run_dir() -> Path:
@@ -148,8 +210,14 @@ def _history_csv(history: list, count_max: int) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     counts = list(range(1, count_max + 1))
     writer.writerow(
-        ["generation", "evaluations", "best_count", "best_mean_crlb_m", "best_feasible",
-         "sbx_fraction"]
+        [
+            "generation",
+            "evaluations",
+            "best_count",
+            "best_mean_crlb_m",
+            "best_feasible",
+            "sbx_fraction",
+        ]
         + [f"lowest_mean_crlb_m_count_{n}" for n in counts]
     )
     for rec in history:
@@ -195,8 +263,7 @@ class _Progress:
             self._bar.update(1)
         else:
             print(
-                f"generation {rec.generation}/{self.total}: {text}, "
-                f"{rec.evaluations} evaluations",
+                f"generation {rec.generation}/{self.total}: {text}, {rec.evaluations} evaluations",
                 file=sys.stderr,
                 flush=True,
             )
@@ -214,6 +281,7 @@ def run_experiment(
     progress: bool = True,
     overrides: dict[str, Any] | None = None,
     on_generation: Callable[[Any], None] | None = None,
+    scenario_factory: Callable[[RunConfig], Any] | None = None,
 ) -> dict[str, Any]:
     """Run the optimisation a configuration describes and write its results.
 
@@ -231,12 +299,26 @@ def run_experiment(
     overrides : dict, optional
         Command-line overrides to record in ``summary.json``.
     on_generation : callable, optional
-        Called with the optimiser state after each generation (tests use it).
+        Called with the optimiser state after each generation, once its checkpoint is
+        written (tests use it; raising ``KeyboardInterrupt`` there acts like Ctrl-C).
+    scenario_factory : callable, optional
+        ``scenario_factory(config) -> Scenario``, used instead of
+        :meth:`Scenario.from_config` (a sweep worker passes one that reuses the city and
+        orbits it has already loaded); it must build the same scenario.
 
     Returns
     -------
     dict
         The summary written to ``summary.json``.
+
+    Raises
+    ------
+    RunInterrupted
+        On ``KeyboardInterrupt`` (Ctrl-C, SIGINT) once the first checkpoint exists; the run
+        folder then holds the last complete generation.
+    ValueError
+        When ``run_dir`` already holds a run (and ``resume`` is false), or holds nothing to
+        resume.
     """
     from hapsplan.config import load_config
     from hapsplan.optimize import ASDNSGA2, OptimizerState
@@ -249,6 +331,7 @@ def run_experiment(
         run_dir = Path(run_dir)
         if not (run_dir / CHECKPOINT).exists():
             raise ValueError(f"{run_dir} has no {CHECKPOINT} to resume from")
+        _remove_stale_temporaries(run_dir)
         config = load_config(run_dir / CONFIG)
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         overrides = saved.get("overrides", {})
@@ -256,15 +339,14 @@ def run_experiment(
     else:
         run_dir = Path(run_dir or config.output.dir or default_run_dir())
         if (run_dir / CHECKPOINT).exists() or (run_dir / SUMMARY).exists():
-            raise ValueError(
-                f"{run_dir} already holds a run; choose another --out or use --resume"
-            )
+            raise ValueError(f"{run_dir} already holds a run; choose another --out or use --resume")
+        config = _absolute_paths(config)
         elapsed_before = 0.0
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
 
     t0 = time.perf_counter()
-    scenario = Scenario.from_config(config)
+    scenario = (scenario_factory or Scenario.from_config)(config)
     satellite_only = scenario.satellite_only_crlb_m
     t_scenario = time.perf_counter() - t0
 
@@ -275,14 +357,16 @@ def run_experiment(
     bar = _Progress(settings.generations, progress, start_generation=state.generation)
 
     def checkpoint(st) -> None:
+        # The state goes to json as is: floats round-trip exactly and inf/nan become
+        # Infinity/NaN. _json_ready would turn them into null, which does not read back.
         payload = {
             "format": "hapsplan-checkpoint-1",
             "version": __version__,
-            "overrides": overrides or {},
+            "overrides": _json_ready(overrides or {}),
             "elapsed_s": elapsed_before + time.perf_counter() - t_start,
             "state": st.to_dict(),
         }
-        atomic_write_text(run_dir / CHECKPOINT, json.dumps(_json_ready(payload)))
+        atomic_write_text(run_dir / CHECKPOINT, json.dumps(payload))
         atomic_write_text(run_dir / HISTORY, _history_csv(st.history, settings.count_max))
 
     if not resume:
@@ -294,31 +378,37 @@ def run_experiment(
             bar.update(state.history[-1])
             if on_generation is not None:
                 on_generation(state)
+        bar.close()
+        result = optimizer.finalize(state)
+        t_opt = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        summary = build_summary(config, scenario, result, overrides or {}, satellite_only)
+        summary["run_dir"] = str(run_dir)
+        summary["elapsed_s"] = elapsed_before + time.perf_counter() - t_start
+        summary["timing_s"] = {
+            "scenario": t_scenario,
+            "optimisation": t_opt,
+            "resumed": bool(resume),
+        }
+        atomic_write_text(run_dir / HISTORY, _history_csv(result.history, settings.count_max))
+        atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
+        if config.output.figures or config.output.report:
+            from hapsplan import report
+
+            report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
+        summary["timing_s"]["outputs"] = time.perf_counter() - t0
+        atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
     except KeyboardInterrupt:
         bar.close()
-        raise RunInterrupted(run_dir, state.generation) from None
-    bar.close()
-    result = optimizer.finalize(state)
-    t_opt = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    summary = build_summary(config, scenario, result, overrides or {}, satellite_only)
-    summary["run_dir"] = str(run_dir)
-    summary["elapsed_s"] = elapsed_before + time.perf_counter() - t_start
-    summary["timing_s"] = {
-        "scenario": t_scenario,
-        "optimisation": t_opt,
-        "resumed": bool(resume),
-    }
-    atomic_write_text(run_dir / HISTORY, _history_csv(result.history, settings.count_max))
-    atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
-    if config.output.figures or config.output.report:
-        from hapsplan import report
-
-        report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
-    summary["timing_s"]["outputs"] = time.perf_counter() - t0
-    atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
+        raise RunInterrupted(run_dir, _checkpoint_generation(run_dir)) from None
     return summary
+
+
+def _checkpoint_generation(run_dir: Path) -> int:
+    """The generation ``checkpoint.json`` holds: where a resume continues from."""
+    saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
+    return int(saved["state"]["generation"])
 
 
 def best_configurations_by_count(scenario, result) -> dict[int, np.ndarray]:
@@ -395,9 +485,9 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
         },
     }
     if len(scenario.epochs_utc) > 1:
-        per_epoch = scenario.crlb_batch_m(
-            scenario.haps_lla_to_region_enu(best_lla)[None]
-        )[:, 0].mean(axis=-1)
+        per_epoch = scenario.crlb_batch_m(scenario.haps_lla_to_region_enu(best_lla)[None])[
+            :, 0
+        ].mean(axis=-1)
         sat_epoch = scenario.crlb_batch_m(np.zeros((1, 0, 3)))[:, 0].mean(axis=-1)
         summary["by_epoch"] = [
             {"epoch_utc": e, "best_mean_crlb_m": float(b), "satellite_only_mean_crlb_m": float(s)}
