@@ -163,6 +163,9 @@ def optimizer_settings(config: RunConfig):
         "d_dec_threshold": oc.d_dec_threshold,
         "d_obj_threshold": oc.d_obj_threshold,
         "blx_alpha": oc.blx_alpha,
+        "mutation": oc.mutation,
+        "eliminate_duplicates": oc.eliminate_duplicates,
+        "count_step_prob": oc.count_step_prob,
     }
     changes = {k: v for k, v in fields.items() if v is not None}
     changes["threshold_m"] = oc.threshold_m
@@ -175,6 +178,11 @@ def receiver_statistics(crlb_m: np.ndarray) -> dict[str, float]:
     """Distribution of per-receiver 3D CRLBs [m]: what a planner reads besides the mean."""
     x = np.asarray(crlb_m, dtype=float)
     finite = x[np.isfinite(x)]
+    with np.errstate(invalid="ignore", over="ignore"):  # inf (unobservable) spreads as inf/nan
+        return _statistics(x, finite)
+
+
+def _statistics(x: np.ndarray, finite: np.ndarray) -> dict[str, float]:
     mean = float(np.mean(x))
     out = {
         "mean_m": mean,
@@ -182,7 +190,10 @@ def receiver_statistics(crlb_m: np.ndarray) -> dict[str, float]:
         "std_m": float(np.std(x)),
         "cv": float(np.std(x) / mean) if np.isfinite(mean) and mean > 0 else float("nan"),
         "median_m": float(np.median(x)),
-        "p95_m": float(np.percentile(x, 95)),
+        # linear interpolation, except next to inf, where the conservative sample is taken
+        "p95_m": float(
+            np.percentile(x, 95, method="linear" if finite.size == x.size else "higher")
+        ),
         "worst_m": float(np.max(x)),
         "worst_receiver": int(np.argmax(x)),
         "unobservable_receivers": int(x.size - finite.size),
@@ -451,7 +462,8 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
             else f"no HAPS count up to {config.haps.count_max} meets the "
             f"{config.optimizer.threshold_m:g} m threshold; the best mean 3D CRLB found is reported"
         ),
-        "satellite_only_mean_crlb_m": float(np.mean(satellite_only)),
+        # on the objective's footing: over several epochs, time_aggregate of per-epoch means
+        "satellite_only_mean_crlb_m": float(scenario.mean_crlb_m(np.zeros((1, 0, 3)))[0]),
         "satellite_only": receiver_statistics(satellite_only),
         "lowest_mean_crlb_m_by_count": {
             str(k): float(v) for k, v in sorted(result.lowest_f1_by_count.items())
