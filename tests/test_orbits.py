@@ -675,3 +675,15 @@ def test_load_constellation_kinds_and_errors(tmp_path: Path):
             load_constellation(kind, path)
         text = str(info.value)
         assert text.endswith(".") and "\n" not in text, text
+
+
+def test_tle_refuses_epochs_far_from_its_elements():
+    from hapsplan.orbits import TLE_MAX_AGE_DAYS, default_constellation
+
+    tle = default_constellation()
+    first, last = tle.validity_utc
+    assert len(tle.at(last + timedelta(days=TLE_MAX_AGE_DAYS - 1)).ecef_m) == 32
+    with pytest.raises(ValueError, match="days from the element epochs"):
+        tle.at(last + timedelta(days=TLE_MAX_AGE_DAYS + 1))
+    with pytest.raises(ValueError, match="days from the element epochs"):
+        tle.at(first - timedelta(days=TLE_MAX_AGE_DAYS + 1))

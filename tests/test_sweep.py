@@ -27,7 +27,7 @@ TINY = """
 """
 #: four runs: two thresholds x two optimiser seeds
 FOUR = TINY + '"optimizer.threshold_m" = [18.0, 22.0]\n"optimizer.seed" = [1, 2]\n'
-#: one good run and one whose epoch is far outside the TLE's reach (SGP4 fails in the task)
+#: one good run and one whose epoch is far outside the TLE's reach (refused in the task)
 FAILING = TINY + '"orbits.epoch_utc" = [2026-03-09T18:00:00Z, 2100-01-01T00:00:00Z]\n'
 
 
@@ -184,7 +184,7 @@ def test_a_failing_run_is_retried_once_then_recorded_and_the_sweep_goes_on(tmp_p
     good, bad = (rows[r.run_id] for r in plan.runs)
     assert good["status"] == "done" and good["attempts"] == 1
     assert bad["status"] == "failed" and bad["attempts"] == 2  # the first try and one retry
-    assert bad["error"].startswith("ValueError: SGP4 failed")
+    assert bad["error"].startswith("ValueError: epoch 2100-01-01")
     table = rows_of(plan.out)
     assert [r["status"] for r in table] == ["done", "failed"]
     assert table[1]["error"] == bad["error"] and table[1]["count"] == ""
@@ -197,7 +197,7 @@ def test_the_command_exit_status_tells_of_failures(tmp_path, capsys):
     rc = sweep.sweep_command(path, workers=0, out=tmp_path / "out")
     err = capsys.readouterr().err
     assert rc == 1
-    assert "failed after 2 attempts: ValueError: SGP4 failed" in err
+    assert "failed after 2 attempts: ValueError: epoch 2100-01-01" in err
     assert err.strip().splitlines()[-1].startswith("sweep: 1 of 2 runs complete, 1 failed")
     # the folder now holds a sweep: without --resume it is refused, before anything runs
     rc = cli.main(["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "out")])

@@ -456,6 +456,11 @@ def _parse_tle_text(
     return names, systems, pairs
 
 
+#: Epochs farther than this from every TLE element epoch are refused [days]: SGP4 errors
+#: grow by about 1-3 km per day, i.e. tens of km (0.1 deg of direction) after a month.
+TLE_MAX_AGE_DAYS = 30
+
+
 class TleConstellation:
     """Satellites from two-line element sets, propagated with SGP4.
 
@@ -618,6 +623,15 @@ class TleConstellation:
         epochs = [_as_utc(t) for t in epochs_utc]
         if not epochs:
             return []
+        first, last = self.validity_utc
+        reach = timedelta(days=TLE_MAX_AGE_DAYS)
+        for t in epochs:
+            if not first - reach <= t <= last + reach:
+                raise ValueError(
+                    f"epoch {t.isoformat()} is more than {TLE_MAX_AGE_DAYS} days from the "
+                    f"element epochs of {self.source} ({first:%Y-%m-%d} to {last:%Y-%m-%d}); "
+                    "TLE positions degrade by kilometres per day, so use elements near the epoch."
+                )
         jd = np.empty(len(epochs))
         fr = np.empty(len(epochs))
         for k, t in enumerate(epochs):
