@@ -175,7 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a grid of configurations on Dask")
     p.add_argument("sweep_file", type=Path, metavar="SWEEP.toml")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://HOST:PORT)")
-    p.add_argument("--workers", type=int, help="local workers (default: one per core)")
+    p.add_argument(
+        "--workers", type=int, help="local workers (default: one per core; 0: serial, in-process)"
+    )
     p.add_argument("--out", type=Path, help="sweep folder")
     p.add_argument("--resume", action="store_true", help="skip runs that already completed")
     p.set_defaults(func=_cmd_sweep)
