@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from hapsplan import geodesy
 from hapsplan.crlb import crlb_3d_from_sums, fisher_sums
 from hapsplan.errors import PAPER_TABLE_I, LinkErrorModels
+from hapsplan.visibility import _split_over_threads
 
 if TYPE_CHECKING:
     from hapsplan.city import City
@@ -45,6 +46,10 @@ TimeAggregate = Literal["mean", "max", "p95"]
 
 #: Candidates x receivers x HAPS links evaluated per chunk (bounds the memory of a batch).
 _LINKS_PER_CHUNK = 400_000
+#: Batches with at least this many candidate x receiver x HAPS links are split over threads.
+_PARALLEL_MIN_LINKS = 8_192
+#: Chunks of candidates per thread when a batch is split (balances their ray costs).
+_CHUNKS_PER_THREAD = 2
 
 
 def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -303,32 +308,52 @@ class Scenario:
         if haps.ndim != 3 or haps.shape[-1] != 3:
             raise ValueError(f"haps_enu_m must be (C, K, 3), got {haps.shape}")
         act = None if active is None else np.asarray(active, bool)
-        sat_sums, sat_links = self._satellite_sums
         n_cand, n_slots = haps.shape[:2]
         out = np.empty((len(self.satellites), n_cand, self.n_receivers))
-        step = max(1, _LINKS_PER_CHUNK // max(1, self.n_receivers * max(n_slots, 1)))
-        for start in range(0, n_cand, step):
-            sl = slice(start, min(n_cand, start + step))
-            if n_slots == 0:
-                sums = np.zeros((sl.stop - sl.start, self.n_receivers, 10))
-                n_haps = np.zeros((sl.stop - sl.start, self.n_receivers), int)
-            else:
-                links = self.haps_links(haps[sl], None if act is None else act[sl])
-                psi = np.where(
-                    links["visible"],
-                    np.where(
-                        links["los"],
-                        self.haps_errors.psi_los_per_m2,
-                        self.haps_errors.psi_nlos_per_m2,
-                    ),
-                    0.0,
-                )
-                sums = fisher_sums(links["unit"], psi)  # (c, N, 10)
-                n_haps = links["visible"].sum(axis=-1)
-            out[:, sl] = crlb_3d_from_sums(
-                sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None]
-            )
+        if n_cand == 0:
+            return out
+        # Cached geometry is built here, once, before any worker thread needs it.
+        _ = self._satellite_sums, self._receiver_up_city, self._region_to_city
+        links_per_cand = self.n_receivers * max(n_slots, 1)
+        step = max(1, _LINKS_PER_CHUNK // links_per_cand)
+        n_chunks = -(-n_cand // step)
+        threads = self.city.engine.n_threads if n_slots else 1
+        if threads > 1 and n_cand * links_per_cand >= _PARALLEL_MIN_LINKS:
+            # Candidates are independent: chunks of them run whole (geometry, rays, Fisher
+            # sums, CRLB) on both cores; each chunk's rays are cast on its own thread.
+            n_chunks = max(n_chunks, min(n_cand, threads * _CHUNKS_PER_THREAD))
+
+        def work(chunks: slice) -> None:
+            for k in range(chunks.start, chunks.stop):
+                sl = slice(k * n_cand // n_chunks, (k + 1) * n_cand // n_chunks)
+                out[:, sl] = self._crlb_chunk(haps[sl], None if act is None else act[sl])
+
+        _split_over_threads(n_chunks, threads, work, n_chunks=n_chunks)
         return out
+
+    def _crlb_chunk(
+        self, haps: NDArray[np.float64], act: NDArray[np.bool_] | None
+    ) -> NDArray[np.float64]:
+        """(E, c, N) CRLB of a chunk of candidates (see :meth:`crlb_batch_m`)."""
+        sat_sums, sat_links = self._satellite_sums
+        n_cand, n_slots = haps.shape[:2]
+        if n_slots == 0:
+            sums = np.zeros((n_cand, self.n_receivers, 10))
+            n_haps = np.zeros((n_cand, self.n_receivers), int)
+        else:
+            links = self.haps_links(haps, act)
+            psi = np.where(
+                links["visible"],
+                np.where(
+                    links["los"],
+                    self.haps_errors.psi_los_per_m2,
+                    self.haps_errors.psi_nlos_per_m2,
+                ),
+                0.0,
+            )
+            sums = fisher_sums(links["unit"], psi)  # (c, N, 10)
+            n_haps = links["visible"].sum(axis=-1)
+        return crlb_3d_from_sums(sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None])
 
     def aggregate_over_epochs(self, per_epoch: NDArray[np.float64]) -> NDArray[np.float64]:
         """Combine per-epoch values (axis 0) with the scenario's ``time_aggregate``."""

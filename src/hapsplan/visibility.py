@@ -39,6 +39,7 @@ computed in float64 from local coordinates and only then cast to float32; Embree
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -90,21 +91,54 @@ def _pool(n_threads: int) -> ThreadPoolExecutor:
     return pool
 
 
-def _split_over_threads(n: int, threads: int, work: Callable[[slice], None]) -> None:
+#: Set on a thread while it runs a share of a split batch: nested batches stay on it.
+_IN_SPLIT = threading.local()
+
+
+def _nested() -> bool:
+    """Whether the calling thread is already running a share of a split batch."""
+    return getattr(_IN_SPLIT, "active", False)
+
+
+def _split_over_threads(
+    n: int, threads: int, work: Callable[[slice], None], *, n_chunks: int | None = None
+) -> None:
     """Run ``work(chunk)`` over contiguous chunks of ``range(n)`` on ``threads`` threads.
 
     The calling thread is one of them and the others come from a process-wide pool, so a
     batch costs one hand-off per extra thread. Chunks are taken from a shared queue, so a thread
     that drew cheap (occluded) rays takes more chunks. The chunks cover ``range(n)`` exactly
-    once, so the result does not depend on ``threads``.
+    once, so the result does not depend on ``threads``. Inside ``work`` a nested split (e.g.
+    the LOS batch of one chunk of candidates) runs on the calling thread.
+
+    Parameters
+    ----------
+    n : int
+        Number of items.
+    threads : int
+        Threads to use (1 runs ``work(slice(0, n))`` here).
+    work : callable
+        ``work(slice)``; called once per chunk, from several threads at once.
+    n_chunks : int, optional
+        Number of chunks (default: about :data:`_CHUNKS_PER_THREAD` per thread, each of at
+        least :data:`_MIN_CHUNK_RAYS` items).
     """
-    n_chunks = max(threads, min(threads * _CHUNKS_PER_THREAD, n // _MIN_CHUNK_RAYS))
+    if n_chunks is None:
+        n_chunks = min(threads * _CHUNKS_PER_THREAD, n // _MIN_CHUNK_RAYS)
+    n_chunks = min(max(threads, n_chunks), max(n, 1))
+    if threads <= 1 or n_chunks <= 1 or _nested():
+        work(slice(0, n))
+        return
     bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
     queue = iter(range(n_chunks))  # next() on a range iterator is atomic under the GIL
 
     def drain() -> None:
-        for k in queue:
-            work(slice(int(bounds[k]), int(bounds[k + 1])))
+        _IN_SPLIT.active = True
+        try:
+            for k in queue:
+                work(slice(int(bounds[k]), int(bounds[k + 1])))
+        finally:
+            _IN_SPLIT.active = False
 
     helpers = [_pool(threads - 1).submit(drain) for _ in range(threads - 1)]
     try:
@@ -205,7 +239,7 @@ class OcclusionEngine:
         if self._scene is None or n == 0:
             return np.zeros(n, dtype=bool)
         threads = self.n_threads if n_threads is None else max(1, int(n_threads))
-        if threads == 1 or n < PARALLEL_MIN_RAYS:
+        if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():
             return self._run(o32, d32, L32)
         out = np.empty(n, dtype=bool)
 
@@ -277,7 +311,7 @@ def los_pairs(
         raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
     n = len(rx)
     threads = engine.n_threads if n_threads is None else max(1, int(n_threads))
-    if threads == 1 or n < PARALLEL_MIN_RAYS:
+    if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():
         return _los_serial(engine, rx, src)
     # Split the whole pipeline (float64 set-up, cast, Embree) over the threads.
     out = np.empty(n, dtype=bool)
