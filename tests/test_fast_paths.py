@@ -212,3 +212,26 @@ def test_generation_record_to_dict_matches_asdict():
     ref["count_histogram"] = {"1": 20, "2": 30}
     assert json.dumps(rec.to_dict()) == json.dumps(ref)
     assert GenerationRecord.from_dict(rec.to_dict()).to_dict().keys() == ref.keys()
+
+
+def test_objective_memo_returns_the_same_bits():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from _util import random_candidates
+
+    from hapsplan.scenario import Scenario
+
+    sc = Scenario.wall_street(receivers={"count": 30})
+    haps, active = random_candidates(sc.region, 40, 8, seed=4)
+    fresh = sc.aggregate_over_epochs(sc.crlb_batch_m(haps, active).mean(axis=-1))
+    first = sc.mean_crlb_m(haps[:25], active[:25])  # fills the memo
+    # repeats inside a batch, across batches, mixed with new candidates, and alone
+    pick = np.array([3, 30, 3, 0, 39, 24, 31, 12])
+    again = sc.mean_crlb_m(haps[pick], active[pick])
+    lone = sc.mean_crlb_m(haps[35:36], active[35:36])
+    assert first.tobytes() == fresh[:25].tobytes()
+    assert again.tobytes() == fresh[pick].tobytes()
+    assert lone.tobytes() == fresh[35:36].tobytes()
+    assert len(sc._objective_memo) == 25 + 3 + 1

@@ -50,6 +50,8 @@ _LINKS_PER_CHUNK = 400_000
 _PARALLEL_MIN_LINKS = 8_192
 #: Chunks of candidates per thread when a batch is split (balances their ray costs).
 _CHUNKS_PER_THREAD = 2
+#: Objective values a scenario remembers (about 300 bytes each).
+_MEMO_MAX = 65_536
 
 
 def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -373,8 +375,37 @@ class Scenario:
         This is the optimiser's objective signature: ``haps_enu_m`` (C, K, 3) in the region
         frame and ``active`` (C, K). Over several epochs the per-epoch averages are combined
         with ``time_aggregate``.
+
+        Candidates already evaluated by this scenario (the optimiser re-submits unchanged
+        copies of its parents, about a quarter of the paper preset's evaluations) are answered
+        from a memo: a candidate's value does not depend on the rest of its batch, so the
+        result is the same, bit for bit. (Over several epochs with ``time_aggregate="mean"``
+        the epoch average of a lone candidate can be summed in another order by numpy, so
+        there every batch is computed in full.)
         """
-        return self.aggregate_over_epochs(self.crlb_batch_m(haps_enu_m, active).mean(axis=-1))
+        haps = np.asarray(haps_enu_m, dtype=float)
+        n_cand = haps.shape[0] if haps.ndim == 3 and haps.shape[-1] == 3 else 0
+        act = np.ones(haps.shape[:2], bool) if active is None else np.asarray(active, bool)
+        exact = len(self.satellites) == 1 or self.time_aggregate != "mean"
+        if not exact or n_cand == 0 or act.shape != haps.shape[:2]:
+            return self.aggregate_over_epochs(self.crlb_batch_m(haps, active).mean(axis=-1))
+        memo = self._objective_memo
+        keys = [haps[c].tobytes() + act[c].tobytes() for c in range(n_cand)]
+        out = np.array([memo.get(k, np.nan) for k in keys])
+        todo = np.flatnonzero(np.isnan(out))
+        if todo.size:
+            new = self.aggregate_over_epochs(self.crlb_batch_m(haps[todo], act[todo]).mean(axis=-1))
+            out[todo] = new
+            for c, value in zip(todo, new, strict=True):
+                memo[keys[c]] = float(value)
+            while len(memo) > _MEMO_MAX:
+                del memo[next(iter(memo))]  # oldest first
+        return out
+
+    @cached_property
+    def _objective_memo(self) -> dict[bytes, float]:
+        # candidate (positions and active mask, as bytes) -> objective value [m]
+        return {}
 
     def crlb_m(self, haps_lla: ArrayLike = ()) -> NDArray[np.float64]:
         """Per-receiver 3D CRLB [m] for one HAPS configuration.
