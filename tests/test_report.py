@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import re
 import stat
 import subprocess
@@ -295,7 +296,9 @@ def test_write_all_writes_the_expected_files(run):
     assert {p.name for p in run.written} == expected
     assert all(p.parent == run.dir and p.stat().st_size > 0 for p in run.written)
     # readable like any file the user creates (temporary files of mkstemp are 0600)
-    assert {stat.S_IMODE(p.stat().st_mode) for p in run.written} == {report._file_mode()}
+    umask = os.umask(0)
+    os.umask(umask)
+    assert {stat.S_IMODE(p.stat().st_mode) for p in run.written} == {0o666 & ~umask}
     assert not list(run.dir.glob(".*.tmp"))
 
 

@@ -36,6 +36,7 @@ __all__ = [
     "OutputConfig",
     "RunConfig",
     "load_config",
+    "read_toml",
     "parse_config",
     "build_scenario",
     "load_city",
@@ -411,19 +412,24 @@ def parse_config(data: dict[str, Any], where: str = "configuration") -> RunConfi
         raise ConfigError(_sentence(exc.errors()[0], where)) from None
 
 
+def read_toml(path: Path, what: str = "configuration file") -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable or malformed file is one ConfigError sentence."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {path} does not exist.") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {path} cannot be read ({exc.strerror}).") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML ({exc}).") from None
+
+
 def load_config(path: str | Path) -> RunConfig:
     """Read and validate a hapsplan TOML configuration file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"configuration file {path} does not exist.") from None
-    except OSError as exc:
-        raise ConfigError(f"configuration file {path} cannot be read ({exc.strerror}).") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} is not valid TOML ({exc}).") from None
+    data = read_toml(path)
     base = path.parent
 
     def rebase(section: str, key: str) -> None:

@@ -35,9 +35,7 @@ import html
 import io
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
@@ -1495,30 +1493,6 @@ def _parse_time(text: str) -> datetime:
 
 
 # =========================================================================== saving
-def _file_mode() -> int:
-    """Permissions of a newly created file under the current umask (``mkstemp`` uses 0600)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write bytes atomically: a temporary file in the same folder, then a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, _file_mode())
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _render(fig: Figure, fmt: str) -> bytes:
     """The figure as PNG (``PNG_DPI``) or PDF bytes, with hapsplan as the creator."""
     from hapsplan import __version__
@@ -1550,13 +1524,15 @@ def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path, bytes]:
     png_bytes : bytes
         The PNG, for embedding.
     """
+    from hapsplan.runner import atomic_write_bytes
+
     stem = Path(stem)
     png = _render(fig, "png")
     pdf = _render(fig, "pdf")
     png_path = stem.with_name(stem.name + ".png")
     pdf_path = stem.with_name(stem.name + ".pdf")
-    _atomic_write_bytes(png_path, png)
-    _atomic_write_bytes(pdf_path, pdf)
+    atomic_write_bytes(png_path, png)
+    atomic_write_bytes(pdf_path, pdf)
     return png_path, pdf_path, png
 
 
@@ -1946,7 +1922,6 @@ def write_view3d(
     )
     path = Path(path)
     atomic_write_text(path, text)
-    os.chmod(path, _file_mode())  # readable like any other output (mkstemp makes it 0600)
     return path
 
 
@@ -2257,7 +2232,6 @@ def write_report_html(
     parts.append("</body></html>\n")
     path = Path(path)
     atomic_write_text(path, "\n".join(parts))
-    os.chmod(path, _file_mode())  # readable like any other output (mkstemp makes it 0600)
     return path
 
 

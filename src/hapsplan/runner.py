@@ -37,6 +37,7 @@ from hapsplan import __version__
 from hapsplan.config import RunConfig, to_commented_toml
 
 __all__ = [
+    "atomic_write_bytes",
     "atomic_write_text",
     "optimizer_settings",
     "run_experiment",
@@ -66,29 +67,30 @@ class RunInterrupted(Exception):
         self.generation = generation
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically.
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically.
 
-    The text goes to a temporary file in the same folder, is flushed to disk, and the file
+    The data go to a temporary file in the same folder, are flushed to disk, and the file
     is renamed over ``path`` (``os.replace``, atomic on POSIX and Windows); the folder entry
     is then flushed too where the platform allows. A crash or signal at any point leaves
     either the old file or the new one, never a mix; on an exception the temporary file is
     removed (a killed process may leave it behind: ``--resume`` deletes such leftovers).
+    The file gets the permissions of any new file under the umask (``mkstemp`` makes 0600).
 
     Parameters
     ----------
     path : Path
         Target file; its folder is created if needed.
-    text : str
-        Contents, written as UTF-8 without newline translation.
+    data : bytes
+        Contents.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for everyone to read
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+        os.fchmod(fd, 0o666 & ~_UMASK)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -96,6 +98,11 @@ def atomic_write_text(path: Path, text: str) -> None:
         Path(tmp).unlink(missing_ok=True)
         raise
     _fsync_dir(path.parent)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` as UTF-8 (no newline translation) with :func:`atomic_write_bytes`."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -77,7 +77,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 import traceback
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -96,6 +95,7 @@ from hapsplan.config import (
     load_config,
     load_orbits,
     parse_config,
+    read_toml,
 )
 from hapsplan.runner import CHECKPOINT, SUMMARY, RunInterrupted, atomic_write_text, run_experiment
 
@@ -300,16 +300,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         that is not a non-empty list, or an invalid configuration at some grid point.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"sweep file {path} does not exist.") from None
-    except OSError as exc:
-        raise ConfigError(f"sweep file {path} cannot be read ({exc.strerror}).") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} is not valid TOML ({exc}).") from None
+    doc = read_toml(path, "sweep file")
     where = str(path)
     for key in doc:
         if key not in _TOP_KEYS:
