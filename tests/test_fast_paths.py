@@ -235,3 +235,19 @@ def test_objective_memo_returns_the_same_bits():
     assert again.tobytes() == fresh[pick].tobytes()
     assert lone.tobytes() == fresh[35:36].tobytes()
     assert len(sc._objective_memo) == 25 + 3 + 1
+
+
+def test_run_reports_evaluation_and_checkpoint_time(tmp_path):
+    from hapsplan.config import parse_config
+    from hapsplan.runner import run_experiment
+
+    config = parse_config(
+        {
+            "receivers": {"count": 12},
+            "optimizer": {"population": 6, "generations": 2},
+            "output": {"figures": False, "report": False},
+        }
+    )
+    timing = run_experiment(config, tmp_path / "run", progress=False)["timing_s"]
+    assert 0.0 < timing["evaluation"] < timing["optimisation"]
+    assert 0.0 < timing["checkpoints"] < timing["optimisation"]

@@ -369,7 +369,16 @@ def run_experiment(
     t_scenario = time.perf_counter() - t0
 
     settings = optimizer_settings(config)
-    optimizer = ASDNSGA2(scenario.mean_crlb_m, scenario.region, settings, config.optimizer.seed)
+    spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
+
+    def objective(haps_enu_m, active):
+        t = time.perf_counter()
+        try:
+            return scenario.mean_crlb_m(haps_enu_m, active)
+        finally:
+            spent["evaluation"] += time.perf_counter() - t
+
+    optimizer = ASDNSGA2(objective, scenario.region, settings, config.optimizer.seed)
     t0 = time.perf_counter()
     state = OptimizerState.from_dict(saved["state"]) if resume else optimizer.initialize()
     bar = _Progress(settings.generations, progress, start_generation=state.generation)
@@ -377,6 +386,7 @@ def run_experiment(
     def checkpoint(st) -> None:
         # The state goes to json as is: floats round-trip exactly and inf/nan become
         # Infinity/NaN. _json_ready would turn them into null, which does not read back.
+        t = time.perf_counter()
         payload = {
             "format": "hapsplan-checkpoint-1",
             "version": __version__,
@@ -386,6 +396,7 @@ def run_experiment(
         }
         atomic_write_text(run_dir / CHECKPOINT, json.dumps(payload))
         atomic_write_text(run_dir / HISTORY, _history_csv(st.history, settings.count_max))
+        spent["checkpoints"] += time.perf_counter() - t
 
     if not resume:
         checkpoint(state)
@@ -407,6 +418,7 @@ def run_experiment(
         summary["timing_s"] = {
             "scenario": t_scenario,
             "optimisation": t_opt,
+            **spent,  # within the optimisation: objective calls, checkpoint files
             "resumed": bool(resume),
         }
         atomic_write_text(run_dir / HISTORY, _history_csv(result.history, settings.count_max))
