@@ -1,0 +1,182 @@
+"""Full run: ``hapsplan run`` on the default problem, from process start to summary.json.
+
+The default Wall Street experiment (population 50, 100 generations, 100 street receivers,
+seed 1) runs in a fresh subprocess (``python -m hapsplan run``), once with the figures and
+report (the defaults) and once without (``output.figures = false``, ``output.report = false``
+from a configuration file). The wall time is measured around the subprocess; its split comes
+from ``summary.json``'s ``timing_s``:
+
+* start-up: interpreter start, imports and configuration (wall minus the timed parts);
+* scenario: city, receivers, orbits and the satellite LOS;
+* optimisation: the generations; within it the objective calls (``evaluation``) and the
+  checkpoint and history files written after every generation (``checkpoints``);
+* outputs: summary, history and, when enabled, figures and report.
+
+Peak memory is the child's maximum resident set size (``os.wait4`` rusage, taken by a small
+launcher process so that the benchmark's own memory does not count). A second,
+in-process profile of the optimisation alone (no files) gives the share of the wall time spent
+in ray casting (``City.los_pairs``), in the rest of the objective and in the optimiser itself.
+
+Goals: under 5 s total without figures; peak memory under 500 MB; ray casting the largest
+share of the optimisation.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _util import table, write_csv  # noqa: E402
+
+NO_FIGURES = "[output]\nfigures = false\nreport = false\n"
+
+# A small launcher process runs the command and reports its child's peak RSS: on Linux a
+# child's ru_maxrss starts from the RSS of the process it was forked from, so the benchmark
+# process itself (hundreds of MB after the other benchmarks) must not be the direct parent.
+_LAUNCHER = """
+import os, sys, time
+t0 = time.perf_counter()
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.executable, [sys.executable] + sys.argv[1:])
+_, status, usage = os.wait4(pid, 0)
+print(time.perf_counter() - t0, os.waitstatus_to_exitcode(status), usage.ru_maxrss)
+"""
+
+
+def one_run(figures: bool, seed: int = 1) -> dict:
+    """Run ``hapsplan run`` once in a subprocess; wall time, split and peak memory."""
+    with tempfile.TemporaryDirectory(prefix="hapsplan-bench-") as tmp:
+        out = Path(tmp) / "run"
+        cmd = [sys.executable, "-m", "hapsplan", "run", "--seed", str(seed), "--out", str(out)]
+        cmd.append("--quiet")
+        if not figures:
+            cfg = Path(tmp) / "nofig.toml"
+            cfg.write_text(NO_FIGURES, encoding="utf-8")
+            cmd += ["--config", str(cfg)]
+        proc = subprocess.run(
+            [sys.executable, "-c", _LAUNCHER, *cmd[1:]], capture_output=True, text=True
+        )
+        wall_s, code, maxrss_kb = proc.stdout.strip().splitlines()[-1].split()
+        if int(code) != 0:
+            raise RuntimeError(f"hapsplan run failed ({code}): {proc.stderr[-2000:]}")
+        wall = float(wall_s)
+        summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    timing = summary.get("timing_s", {})
+    scen = float(timing.get("scenario", 0.0))
+    opt = float(timing.get("optimisation", 0.0))
+    outs = float(timing.get("outputs", 0.0))
+    row = {
+        "figures": "on" if figures else "off",
+        "wall_s": wall,
+        "startup_s": wall - scen - opt - outs,
+        "scenario_s": scen,
+        "optimisation_s": opt,
+    }
+    for key in ("evaluation", "checkpoints"):
+        if key in timing:
+            row[f"  {key}_s"] = float(timing[key])
+    row["outputs_s"] = outs
+    row["peak_rss_MB"] = int(maxrss_kb) / 1024.0  # kB on Linux
+    row["best_mean_crlb_m"] = summary["best"]["mean_crlb_m"]
+    return row
+
+
+def import_time() -> float:
+    """Wall time of a subprocess that only imports what ``hapsplan run`` imports."""
+    code = (
+        "import hapsplan.cli, hapsplan.runner, hapsplan.config, hapsplan.optimize, "
+        "hapsplan.scenario, hapsplan.city, hapsplan.orbits, hapsplan.receivers"
+    )
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def in_process_profile(generations: int = 100, seed: int = 1) -> dict:
+    """Optimisation alone, in this process: ray casting, rest of the objective, optimiser."""
+    import hapsplan.city as city_mod
+    from hapsplan.config import RunConfig
+    from hapsplan.optimize import ASDNSGA2
+    from hapsplan.runner import optimizer_settings
+    from hapsplan.scenario import Scenario
+
+    config = RunConfig.model_validate({"optimizer": {"seed": seed, "generations": generations}})
+    scenario = Scenario.from_config(config)
+    _ = scenario.satellite_only_crlb_m
+    acc = {"los": 0.0, "rays": 0, "objective": 0.0}
+    los_pairs = city_mod.City.los_pairs
+
+    def timed_los(self, rx, src):
+        t0 = time.perf_counter()
+        out = los_pairs(self, rx, src)
+        acc["los"] += time.perf_counter() - t0
+        acc["rays"] += len(out)
+        return out
+
+    def objective(haps, active):
+        t0 = time.perf_counter()
+        out = scenario.mean_crlb_m(haps, active)
+        acc["objective"] += time.perf_counter() - t0
+        return out
+
+    city_mod.City.los_pairs = timed_los
+    try:
+        opt = ASDNSGA2(objective, scenario.region, optimizer_settings(config), seed)
+        t0 = time.perf_counter()
+        state = opt.initialize()
+        while state.generation < generations:
+            state = opt.step(state)
+        total = time.perf_counter() - t0
+    finally:
+        city_mod.City.los_pairs = los_pairs
+    return {
+        "optimisation_s": total,
+        "ray_casting_s": acc["los"],
+        "rest_of_objective_s": acc["objective"] - acc["los"],
+        "optimiser_s": total - acc["objective"],
+        "ray_casting_share": acc["los"] / total,
+        "rays": acc["rays"],
+        "Mrays_s_in_run": acc["rays"] / acc["los"] / 1e6 if acc["los"] else float("nan"),
+    }
+
+
+def run(quick: bool = False) -> tuple[list[dict], dict, float]:
+    repeat = 1 if quick else 3
+    rows = []
+    for figures in (False, True):
+        runs = [one_run(figures) for _ in range(repeat)]
+        rows.append(min(runs, key=lambda r: r["wall_s"]))
+    profile = min((in_process_profile() for _ in range(repeat)), key=lambda r: r["optimisation_s"])
+    return rows, profile, import_time()
+
+
+def main(quick: bool = False) -> tuple[list[dict], dict]:
+    rows, profile, imports = run(quick)
+    for r in rows:
+        if "  checkpoints_s" not in r:  # a runner without the split: estimate it
+            # Checkpoint and history files after every generation: subprocess optimisation
+            # minus the same optimisation in-process without files (noisy by ~0.1 s).
+            r["checkpoints_est_s"] = max(0.0, r["optimisation_s"] - profile["optimisation_s"])
+    print("\n## Full run: hapsplan run (default 50 x 100, seed 1), subprocess, best of N\n")
+    print(table(rows))
+    print(f"\nimports alone (subprocess, incl. interpreter start): {imports:.2f} s")
+    print("\nOptimisation in-process (no files), where the time goes:\n")
+    print(table([profile]))
+    for r in rows:
+        r["imports_only_s"] = imports
+    write_csv("full_run", rows)
+    write_csv("full_run_profile", [profile])
+    return rows, profile
+
+
+if __name__ == "__main__":
+    main("--quick" in sys.argv)

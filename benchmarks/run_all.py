@@ -1,0 +1,157 @@
+"""Run the whole benchmark suite and write ``benchmarks/results/``.
+
+Usage::
+
+    python benchmarks/run_all.py            # full suite (about 3 minutes on 2 cores)
+    python benchmarks/run_all.py --quick    # fewer repetitions and sizes (about 1 minute)
+    python benchmarks/run_all.py --only los,crlb
+
+Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling`` (see each
+``bench_*.py``). Every benchmark prints its table; the headline figures are collected in
+``results/summary.md`` (the table the main README quotes), next to one CSV per benchmark and
+``results/scaling.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_crlb  # noqa: E402
+import bench_full_run  # noqa: E402
+import bench_los  # noqa: E402
+import bench_optimizer  # noqa: E402
+import bench_scaling  # noqa: E402
+from _util import RESULTS_DIR, fmt, machine, table  # noqa: E402
+
+BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling")
+
+
+def summary_rows(results: dict) -> list[dict]:
+    """One line per headline figure: what, value, goal."""
+    rows = []
+    for r in results.get("los", []):
+        rows.append(
+            {
+                "benchmark": f"LOS, {r['rays']:,} rays, {r['threads']} thread(s)",
+                "hapsplan": f"{r['hapsplan_Mrays_s']:.2f} Mrays/s",
+                "baseline": f"raw embreex {r['raw_embreex_Mrays_s']:.2f} Mrays/s",
+                "ratio": fmt(r["ratio"]),
+                "goal": ">= 0.7",
+            }
+        )
+    for r in results.get("crlb", []):
+        rows.append(
+            {
+                "benchmark": f"CRLB {r['stage']}, {r['links']} links",
+                "hapsplan": f"{r['hapsplan_Mevals_s']:.2f} M receiver-evals/s",
+                "baseline": f"numpy.linalg.inv {r['numpy_inv_Mevals_s']:.2f} M/s",
+                "ratio": fmt(r["ratio"]),
+                "goal": "> 1",
+            }
+        )
+    for r in results.get("optimizer", []):
+        rows.append(
+            {
+                "benchmark": f"optimiser bookkeeping, population {r['population']}",
+                "hapsplan": f"{r['hapsplan_ms_per_gen']:.2f} ms/generation",
+                "baseline": f"pymoo NSGA-II {r['pymoo_nsga2_ms_per_gen']:.2f} ms/generation",
+                "ratio": fmt(r["ratio"]),
+                "goal": ">= 1",
+            }
+        )
+    full = results.get("full_run")
+    if full:
+        runs, profile = full
+        for r in runs:
+            split = ", ".join(
+                f"{k.strip().removesuffix('_s')} {v:.2f}"
+                for k, v in r.items()
+                if k.endswith("_s") and k not in ("wall_s", "imports_only_s")
+            )
+            rows.append(
+                {
+                    "benchmark": f"hapsplan run, figures {r['figures']}",
+                    "hapsplan": f"{r['wall_s']:.2f} s ({split})",
+                    "baseline": "",
+                    "ratio": "",
+                    "goal": "< 5 s" if r["figures"] == "off" else "",
+                }
+            )
+            rows.append(
+                {
+                    "benchmark": f"peak memory, figures {r['figures']}",
+                    "hapsplan": f"{r['peak_rss_MB']:.0f} MB",
+                    "baseline": "",
+                    "ratio": "",
+                    "goal": "< 500 MB",
+                }
+            )
+        rows.append(
+            {
+                "benchmark": "optimisation alone (in-process): ray casting share",
+                "hapsplan": (
+                    f"{profile['ray_casting_share'] * 100:.0f}% of "
+                    f"{profile['optimisation_s']:.2f} s"
+                    f" (rest of objective {profile['rest_of_objective_s']:.2f} s, "
+                    f"optimiser {profile['optimiser_s']:.2f} s)"
+                ),
+                "baseline": f"{profile['Mrays_s_in_run']:.1f} Mrays/s in the run",
+                "ratio": "",
+                "goal": "largest share",
+            }
+        )
+    scaling = results.get("scaling")
+    if scaling:
+        _, exps = scaling
+        for e in exps:
+            rows.append(
+                {
+                    "benchmark": f"scaling: {e['measure'][:-2]} vs {e['series']}",
+                    "hapsplan": f"exponent {e['exponent']:.2f}",
+                    "baseline": f"{e['from']} -> {e['to']}",
+                    "ratio": "",
+                    "goal": "",
+                }
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions and sizes")
+    parser.add_argument("--only", help="comma-separated subset of " + ", ".join(BENCHMARKS))
+    args = parser.parse_args(argv)
+    chosen = BENCHMARKS if not args.only else tuple(args.only.split(","))
+    unknown = set(chosen) - set(BENCHMARKS)
+    if unknown:
+        parser.error(f"unknown benchmark(s): {', '.join(sorted(unknown))}")
+    modules = {
+        "los": bench_los,
+        "crlb": bench_crlb,
+        "optimizer": bench_optimizer,
+        "full_run": bench_full_run,
+        "scaling": bench_scaling,
+    }
+    t0 = time.perf_counter()
+    results = {name: modules[name].main(args.quick) for name in chosen}
+    stamp = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    header = (
+        f"# hapsplan benchmarks\n\n{stamp}; {machine()}; "
+        f"`python benchmarks/run_all.py{' --quick' if args.quick else ''}` "
+        f"({time.perf_counter() - t0:.0f} s)\n\n"
+    )
+    text = header + table(summary_rows(results)) + "\n"
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    (RESULTS_DIR / "summary.md").write_text(text, encoding="utf-8")
+    print("\n" + text)
+    print(f"results in {RESULTS_DIR}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
