@@ -46,8 +46,10 @@ TimeAggregate = Literal["mean", "max", "p95"]
 
 #: Candidates x receivers x HAPS links evaluated per chunk (bounds the memory of a batch).
 _LINKS_PER_CHUNK = 400_000
-#: Batches with at least this many candidate x receiver x HAPS links are split over threads.
-_PARALLEL_MIN_LINKS = 8_192
+#: Batches with at least this many candidate x receiver x HAPS links are split over threads
+#: by candidates (about 40 default candidates); smaller ones split only their rays, since the
+#: GIL hand-offs of short numpy operations on two threads cost more than they save.
+_PARALLEL_MIN_LINKS = 32_768
 #: Chunks of candidates per thread when a batch is split (balances their ray costs).
 _CHUNKS_PER_THREAD = 2
 #: Objective values a scenario remembers (about 300 bytes each).
