@@ -251,3 +251,21 @@ def test_run_reports_evaluation_and_checkpoint_time(tmp_path):
     timing = run_experiment(config, tmp_path / "run", progress=False)["timing_s"]
     assert 0.0 < timing["evaluation"] < timing["optimisation"]
     assert 0.0 < timing["checkpoints"] < timing["optimisation"]
+
+
+def test_float32_segments_are_the_float64_segments_rounded_once():
+    from hapsplan.visibility import RAY_START_OFFSET_M, _segments, _segments_f32
+
+    rng = np.random.default_rng(9)
+    rx = rng.uniform(-2000.0, 2000.0, (50_000, 3))
+    src = rx + rng.standard_normal((50_000, 3)) * 10.0 ** rng.integers(-4, 8, (50_000, 1))
+    src[:100] = rx[:100]  # zero-length segments
+    u = rng.standard_normal((200, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    src[100:300] = rx[100:300] + u * (RAY_START_OFFSET_M + rng.normal(0, 1e-15, (200, 1)))
+    o64, u64, l64 = _segments(rx, src, RAY_START_OFFSET_M)
+    o32, u32, l32 = _segments_f32(rx, src, RAY_START_OFFSET_M)
+    for a64, a32 in ((o64, o32), (u64, u32), (l64, l32)):
+        assert a32.dtype == np.float32 and a32.flags.c_contiguous and a32.flags.writeable
+        assert a32.tobytes() == a64.astype(np.float32).tobytes()
+    np.testing.assert_array_equal(l32 > 0.0, l64 > 0.0)

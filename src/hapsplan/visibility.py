@@ -76,8 +76,10 @@ DEFAULT_THREADS = max(1, min(2, os.cpu_count() or 1))
 #: Work items per thread when a batch is split (balances LOS rays, which traverse the whole
 #: scene, against NLOS rays, which stop at the first hit).
 _CHUNKS_PER_THREAD = 4
-#: Smallest work item when a batch is split [rays] (keeps the per-item overhead small).
-_MIN_CHUNK_RAYS = 2_048
+#: Smallest work item when a batch is split [rays]: a batch of one objective call (~20,000
+#: rays) goes out as one chunk per thread, the per-chunk overhead being worth more than the
+#: balance (raw-embreex ratio 0.62 -> 0.76 at 21,000 rays on 2 threads).
+_MIN_CHUNK_RAYS = 16_384
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 
 
@@ -266,6 +268,29 @@ def _segments(
     return origins, d, dist - start_offset_m
 
 
+def _segments_f32(
+    rx_enu_m: NDArray[np.float64], src_enu_m: NDArray[np.float64], start_offset_m: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """:func:`_segments` rounded to float32 (what Embree takes), without float64 copies.
+
+    The arithmetic is the same float64 arithmetic; each result is rounded to float32 once, as
+    it is written (a ufunc with a float32 ``out`` computes in float64 and casts), so the rays
+    are those of ``_segments(...)`` cast with ``astype(np.float32)``, bit for bit. A length is
+    positive in float32 exactly when it is in float64 (a nonzero ``dist - offset`` is at least
+    an ulp of the offset, far above float32's smallest subnormal).
+    """
+    d = src_enu_m - rx_enu_m
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    inv = np.divide(1.0, dist, out=np.zeros_like(dist), where=dist > 0.0)
+    d *= inv[:, None]
+    n = len(d)
+    origins = np.empty((n, 3), dtype=np.float32)
+    np.add(d * start_offset_m, rx_enu_m, out=origins)
+    lengths = np.empty(n, dtype=np.float32)
+    np.subtract(dist, start_offset_m, out=lengths)
+    return origins, d.astype(np.float32), lengths
+
+
 def _as_points(a: ArrayLike, name: str) -> NDArray[np.float64]:
     p = np.asarray(a, dtype=np.float64)
     if p.ndim == 1:
@@ -327,7 +352,7 @@ def _los_serial(
     engine: OcclusionEngine, rx: NDArray[np.float64], src: NDArray[np.float64]
 ) -> NDArray[np.bool_]:
     """LOS of pairs on the calling thread."""
-    origins, u, length = _segments(rx, src, RAY_START_OFFSET_M)
+    origins, u, length = _segments_f32(rx, src, RAY_START_OFFSET_M)
     live = length > 0.0
     if live.all():
         return ~engine.occluded(origins, u, length, n_threads=1)
