@@ -34,9 +34,15 @@ from _util import (  # noqa: E402
 
 
 def _objective_time(scenario, n_max: int = 8, repeat: int = 5) -> float:
+    """Best time of one objective call on 50 new candidates (the memo is emptied each time)."""
     haps, active = random_candidates(scenario.region, 50, n_max, seed=0)
-    scenario.mean_crlb_m(haps, active)  # warm: engine, satellite sums
-    return best_of(lambda: scenario.mean_crlb_m(haps, active), repeat)
+
+    def call():
+        scenario.__dict__.pop("_objective_memo", None)  # every candidate is new
+        scenario.mean_crlb_m(haps, active)
+
+    call()  # warm: engine, satellite sums
+    return best_of(call, repeat)
 
 
 def receivers_series(sizes, repeat: int) -> list[dict]:
@@ -96,6 +102,7 @@ def _per_generation(scenario, population: int, n_max: int, generations: int) -> 
         acc["s"] += time.perf_counter() - t0
         return out
 
+    scenario.__dict__.pop("_objective_memo", None)  # a repeated run must not reuse the last
     settings = OptimizerSettings.preset(
         "paper", population=population, generations=generations, count_max=n_max
     )
