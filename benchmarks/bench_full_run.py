@@ -101,8 +101,13 @@ def import_time() -> float:
     return best
 
 
-def in_process_profile(generations: int = 100, seed: int = 1) -> dict:
-    """Optimisation alone, in this process: ray casting, rest of the objective, optimiser."""
+def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) -> dict:
+    """Optimisation alone, in this process: ray casting, rest of the objective, optimiser.
+
+    With ``threads=1`` every part runs on the calling thread, so the parts add up to the wall
+    time and the shares are exact; with 2 threads the objective's chunks overlap and only the
+    total is meaningful.
+    """
     import hapsplan.city as city_mod
     from hapsplan.config import RunConfig
     from hapsplan.optimize import ASDNSGA2
@@ -112,6 +117,7 @@ def in_process_profile(generations: int = 100, seed: int = 1) -> dict:
     config = RunConfig.model_validate({"optimizer": {"seed": seed, "generations": generations}})
     scenario = Scenario.from_config(config)
     _ = scenario.satellite_only_crlb_m
+    scenario.city.engine.n_threads = threads
     acc = {"los": 0.0, "rays": 0, "objective": 0.0}
     los_pairs = city_mod.City.los_pairs
 
@@ -139,6 +145,7 @@ def in_process_profile(generations: int = 100, seed: int = 1) -> dict:
     finally:
         city_mod.City.los_pairs = los_pairs
     return {
+        "threads": threads,
         "optimisation_s": total,
         "ray_casting_s": acc["los"],
         "rest_of_objective_s": acc["objective"] - acc["los"],
@@ -149,18 +156,25 @@ def in_process_profile(generations: int = 100, seed: int = 1) -> dict:
     }
 
 
-def run(quick: bool = False) -> tuple[list[dict], dict, float]:
+def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
     repeat = 1 if quick else 3
     rows = []
     for figures in (False, True):
         runs = [one_run(figures) for _ in range(repeat)]
         rows.append(min(runs, key=lambda r: r["wall_s"]))
-    profile = min((in_process_profile() for _ in range(repeat)), key=lambda r: r["optimisation_s"])
-    return rows, profile, import_time()
+    profiles = [
+        min(
+            (in_process_profile(threads=t) for _ in range(repeat)),
+            key=lambda r: r["optimisation_s"],
+        )
+        for t in (1, 2)
+    ]
+    return rows, profiles, import_time()
 
 
-def main(quick: bool = False) -> tuple[list[dict], dict]:
-    rows, profile, imports = run(quick)
+def main(quick: bool = False) -> tuple[list[dict], list[dict]]:
+    rows, profiles, imports = run(quick)
+    profile = profiles[0]
     for r in rows:
         if "  checkpoints_s" not in r:  # a runner without the split: estimate it
             # Checkpoint and history files after every generation: subprocess optimisation
@@ -169,13 +183,16 @@ def main(quick: bool = False) -> tuple[list[dict], dict]:
     print("\n## Full run: hapsplan run (default 50 x 100, seed 1), subprocess, best of N\n")
     print(table(rows))
     print(f"\nimports alone (subprocess, incl. interpreter start): {imports:.2f} s")
-    print("\nOptimisation in-process (no files), where the time goes:\n")
-    print(table([profile]))
+    print("\nOptimisation in-process (no files), where the time goes (1 thread: exact shares):\n")
+    for p in profiles[1:]:  # with threads the parts overlap: only the total is meaningful
+        for key in ("ray_casting_s", "rest_of_objective_s", "optimiser_s", "ray_casting_share"):
+            p[key] = float("nan")
+    print(table(profiles))
     for r in rows:
         r["imports_only_s"] = imports
     write_csv("full_run", rows)
-    write_csv("full_run_profile", [profile])
-    return rows, profile
+    write_csv("full_run_profile", profiles)
+    return rows, profiles
 
 
 if __name__ == "__main__":

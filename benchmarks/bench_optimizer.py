@@ -9,7 +9,9 @@ what remains is selection, variation, sorting, crowding and survival:
 * pymoo 0.6: ``NSGA2(pop_size=P)`` (its defaults: SBX, PM, duplicate elimination, rank and
   crowding survival) on a 25-variable (1 + 3 x 8), 2-objective box problem.
 
-Goal: hapsplan no slower per generation (ratio = pymoo / hapsplan >= 1).
+Goal: hapsplan no slower per generation (ratio = pymoo / hapsplan >= 1). The projection of
+every new HAPS position onto the feasible region (``HapsRegion.project``, exact on the
+ellipsoid), which a box problem does not need, is reported on its own.
 """
 
 from __future__ import annotations
@@ -62,14 +64,17 @@ def hapsplan_per_generation(population: int, generations: int, seed: int = 1) ->
 
     settings = OptimizerSettings.preset("paper", population=population, generations=generations)
     objective = _Timed(_trivial_objective)
-    opt = ASDNSGA2(objective, paper_region(), settings, seed)
+    region = paper_region()
+    project = _Timed(region.project)
+    object.__setattr__(region, "project", project)  # frozen dataclass: time its projection
+    opt = ASDNSGA2(objective, region, settings, seed)
     state = opt.initialize()
-    objective.seconds = 0.0
+    objective.seconds = project.seconds = 0.0
     t0 = time.perf_counter()
     while state.generation < generations:
         state = opt.step(state)
     total = time.perf_counter() - t0
-    return {"total_s": total, "objective_s": objective.seconds}
+    return {"total_s": total, "objective_s": objective.seconds, "projection_s": project.seconds}
 
 
 def pymoo_per_generation(population: int, generations: int, seed: int = 1) -> dict:
@@ -109,18 +114,23 @@ def run(quick: bool = False) -> list[dict]:
     rows = []
     for population in (50, 200) if not quick else (50,):
         best_h = best_p = np.inf
+        proj = np.nan
         for _ in range(repeat):  # interleaved, best of
             h = hapsplan_per_generation(population, generations)
             p = pymoo_per_generation(population, generations)
-            best_h = min(best_h, (h["total_s"] - h["objective_s"]) / generations)
+            if (h["total_s"] - h["objective_s"]) / generations < best_h:
+                best_h = (h["total_s"] - h["objective_s"]) / generations
+                proj = h["projection_s"] / generations
             best_p = min(best_p, (p["total_s"] - p["objective_s"]) / generations)
         rows.append(
             {
                 "population": population,
                 "generations": generations,
                 "hapsplan_ms_per_gen": best_h * 1e3,
+                "of_which_projection_ms": proj * 1e3,
                 "pymoo_nsga2_ms_per_gen": best_p * 1e3,
                 "ratio": best_p / best_h,
+                "ratio_without_projection": best_p / (best_h - proj),
             }
         )
     return rows

@@ -165,6 +165,7 @@ def plot(rows: list[dict], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     panels = [
         ("receivers", "receivers N", ["scenario_build_s", "objective_call_s"]),
@@ -183,6 +184,8 @@ def plot(rows: list[dict], path: Path) -> None:
             y = np.array([r[col] for r in sub], float)
             k = loglog_slope(x, np.maximum(y, 1e-9))
             ax.loglog(x, y, "o-", label=f"{col[:-2].replace('_', ' ')} (slope {k:.2f})")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xticks(x, [f"{int(v):,}" for v in x])
         ax.set_xlabel(xlabel)
         ax.set_ylabel("wall time [s]")
         ax.grid(True, which="both", alpha=0.3)

@@ -66,7 +66,8 @@ def summary_rows(results: dict) -> list[dict]:
         )
     full = results.get("full_run")
     if full:
-        runs, profile = full
+        runs, profiles = full
+        profile = profiles[0]
         for r in runs:
             split = ", ".join(
                 f"{k.strip().removesuffix('_s')} {v:.2f}"
@@ -93,18 +94,28 @@ def summary_rows(results: dict) -> list[dict]:
             )
         rows.append(
             {
-                "benchmark": "optimisation alone (in-process): ray casting share",
+                "benchmark": "optimisation alone, 1 thread (in-process, no files)",
                 "hapsplan": (
-                    f"{profile['ray_casting_share'] * 100:.0f}% of "
-                    f"{profile['optimisation_s']:.2f} s"
-                    f" (rest of objective {profile['rest_of_objective_s']:.2f} s, "
-                    f"optimiser {profile['optimiser_s']:.2f} s)"
+                    f"{profile['optimisation_s']:.2f} s: ray casting "
+                    f"{profile['ray_casting_s']:.2f} s ({profile['ray_casting_share'] * 100:.0f}%),"
+                    f" rest of objective {profile['rest_of_objective_s']:.2f} s, "
+                    f"optimiser {profile['optimiser_s']:.2f} s"
                 ),
                 "baseline": f"{profile['Mrays_s_in_run']:.1f} Mrays/s in the run",
                 "ratio": "",
-                "goal": "largest share",
+                "goal": "ray casting largest",
             }
         )
+        for p in profiles[1:]:
+            rows.append(
+                {
+                    "benchmark": f"optimisation alone, {p['threads']} threads",
+                    "hapsplan": f"{p['optimisation_s']:.2f} s",
+                    "baseline": "",
+                    "ratio": "",
+                    "goal": "",
+                }
+            )
     scaling = results.get("scaling")
     if scaling:
         _, exps = scaling
