@@ -50,6 +50,8 @@ CHECKPOINT = "checkpoint.json"
 SUMMARY = "summary.json"
 HISTORY = "history.csv"
 CONFIG = "config.toml"
+#: Least time between two refreshes of history.csv during a run [s].
+HISTORY_REFRESH_S = 1.0
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 _TMP_SUFFIX = ".tmp"
@@ -395,8 +397,17 @@ def run_experiment(
             "state": st.to_dict(),
         }
         atomic_write_text(run_dir / CHECKPOINT, json.dumps(payload))
-        atomic_write_text(run_dir / HISTORY, _history_csv(st.history, settings.count_max))
+        # history.csv is for watching a run: refreshed at most every HISTORY_REFRESH_S
+        # (and always at the end or on Ctrl-C); the checkpoint holds the history anyway
+        if t - last_history[0] >= HISTORY_REFRESH_S:
+            write_history(st)
+            last_history[0] = t
         spent["checkpoints"] += time.perf_counter() - t
+
+    def write_history(st) -> None:
+        atomic_write_text(run_dir / HISTORY, _history_csv(st.history, settings.count_max))
+
+    last_history = [-float("inf")]
 
     if not resume:
         checkpoint(state)
@@ -431,14 +442,10 @@ def run_experiment(
         atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
     except KeyboardInterrupt:
         bar.close()
-        raise RunInterrupted(run_dir, _checkpoint_generation(run_dir)) from None
+        saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
+        write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
+        raise RunInterrupted(run_dir, int(saved["state"]["generation"])) from None
     return summary
-
-
-def _checkpoint_generation(run_dir: Path) -> int:
-    """The generation ``checkpoint.json`` holds: where a resume continues from."""
-    saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
-    return int(saved["state"]["generation"])
 
 
 def best_configurations_by_count(scenario, result) -> dict[int, np.ndarray]:
