@@ -215,16 +215,13 @@ def test_generation_record_to_dict_matches_asdict():
 
 
 def test_objective_memo_returns_the_same_bits():
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from _util import random_candidates
-
     from hapsplan.scenario import Scenario
 
     sc = Scenario.wall_street(receivers={"count": 30})
-    haps, active = random_candidates(sc.region, 40, 8, seed=4)
+    rng = np.random.default_rng(4)
+    active = np.arange(8)[None, :] < rng.integers(1, 9, size=40)[:, None]
+    haps = np.zeros((40, 8, 3))
+    haps[active] = sc.region.sample(rng, int(active.sum()))
     fresh = sc.aggregate_over_epochs(sc.crlb_batch_m(haps, active).mean(axis=-1))
     first = sc.mean_crlb_m(haps[:25], active[:25])  # fills the memo
     # repeats inside a batch, across batches, mixed with new candidates, and alone
@@ -269,3 +266,23 @@ def test_float32_segments_are_the_float64_segments_rounded_once():
         assert a32.dtype == np.float32 and a32.flags.c_contiguous and a32.flags.writeable
         assert a32.tobytes() == a64.astype(np.float32).tobytes()
     np.testing.assert_array_equal(l32 > 0.0, l64 > 0.0)
+
+
+def test_objective_memo_is_exact_over_several_epochs():
+    from datetime import timedelta
+
+    from hapsplan.orbits import DEFAULT_EPOCH_UTC
+    from hapsplan.scenario import Scenario
+
+    epochs = [DEFAULT_EPOCH_UTC + timedelta(hours=h) for h in (0, 2, 5)]
+    for aggregate in ("mean", "max", "p95"):
+        sc = Scenario.wall_street(
+            receivers={"count": 20}, orbits={"epochs_utc": epochs, "time_aggregate": aggregate}
+        )
+        rng = np.random.default_rng(5)
+        haps = sc.region.sample(rng, 30 * 3).reshape(30, 3, 3)
+        fresh = sc.aggregate_over_epochs(sc.crlb_batch_m(haps).mean(axis=-1))
+        sc.mean_crlb_m(haps[:20])  # fills the memo
+        pick = np.array([7, 25, 7, 19, 0])
+        assert sc.mean_crlb_m(haps[pick]).tobytes() == fresh[pick].tobytes()
+        assert sc.mean_crlb_m(haps[29:30]).tobytes() == fresh[29:30].tobytes()

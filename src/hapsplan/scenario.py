@@ -364,7 +364,11 @@ class Scenario:
         if per_epoch.shape[0] == 1:
             return per_epoch[0]
         if self.time_aggregate == "mean":
-            return per_epoch.mean(axis=0)
+            # epoch by epoch, so a candidate's value does not depend on its batch (memo)
+            total = per_epoch[0].copy()
+            for values in per_epoch[1:]:
+                total += values
+            return total / per_epoch.shape[0]
         if self.time_aggregate == "max":
             return per_epoch.max(axis=0)
         return np.percentile(per_epoch, 95, axis=0)
@@ -381,15 +385,13 @@ class Scenario:
         Candidates already evaluated by this scenario (the optimiser re-submits unchanged
         copies of its parents, about a quarter of the paper preset's evaluations) are answered
         from a memo: a candidate's value does not depend on the rest of its batch, so the
-        result is the same, bit for bit. (Over several epochs with ``time_aggregate="mean"``
-        the epoch average of a lone candidate can be summed in another order by numpy, so
-        there every batch is computed in full.)
+        result is the same, bit for bit (reductions run along each candidate's own axes,
+        and :meth:`aggregate_over_epochs` adds epochs one by one).
         """
         haps = np.asarray(haps_enu_m, dtype=float)
         n_cand = haps.shape[0] if haps.ndim == 3 and haps.shape[-1] == 3 else 0
         act = np.ones(haps.shape[:2], bool) if active is None else np.asarray(active, bool)
-        exact = len(self.satellites) == 1 or self.time_aggregate != "mean"
-        if not exact or n_cand == 0 or act.shape != haps.shape[:2]:
+        if n_cand == 0 or act.shape != haps.shape[:2]:
             return self.aggregate_over_epochs(self.crlb_batch_m(haps, active).mean(axis=-1))
         memo = self._objective_memo
         keys = [haps[c].tobytes() + act[c].tobytes() for c in range(n_cand)]
