@@ -2,7 +2,7 @@
 
 Run: python tools/sync_readme.py
 The configuration reference comes from hapsplan.config; the performance table from
-benchmarks/results/latest.md (written by benchmarks/run_all.py) when it exists.
+benchmarks/results/summary.md (written by benchmarks/run_all.py) when it exists.
 """
 
 from __future__ import annotations
@@ -25,9 +25,10 @@ def replace_block(text: str, name: str, body: str) -> str:
 def main() -> None:
     readme = ROOT / "README.md"
     text = replace_block(readme.read_text(), "config-reference", config_reference_markdown())
-    bench = ROOT / "benchmarks" / "results" / "latest.md"
+    bench = ROOT / "benchmarks" / "results" / "summary.md"
     if bench.exists():
-        text = replace_block(text, "benchmarks", bench.read_text())
+        body = bench.read_text().split("\n", 1)[1].lstrip("\n")  # without its own title
+        text = replace_block(text, "benchmarks", body)
     readme.write_text(text)
 
 
