@@ -22,3 +22,11 @@ def test_ci_runs_exactly_the_readme_test_command():
         'python -m pip install -e ".[test]" && python -m pytest',
     ]
     assert commands[1] in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+def test_public_api_is_exported():
+    import hapsplan
+
+    assert set(hapsplan.__all__) == {"__version__", *hapsplan._EXPORTS}
+    for name in hapsplan._EXPORTS:
+        assert getattr(hapsplan, name).__name__ == name

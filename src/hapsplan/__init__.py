@@ -21,7 +21,16 @@ _EXPORTS = {
     "HapsRegion": "hapsplan.region",
 }
 
-__all__ = ["__version__", *_EXPORTS]
+__all__ = [
+    "City",
+    "Gaussian",
+    "GaussianMixture",
+    "HapsRegion",
+    "Scenario",
+    "__version__",
+    "crlb_3d_m",
+    "fisher_information",
+]
 
 
 def __getattr__(name: str) -> Any:
