@@ -73,6 +73,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         "orbits": scenario.provenance.get("orbits"),
         "constellation": scenario.provenance.get("systems"),
         "region_center_lla": [float(v) for v in scenario.region.center_lla],
+        "roi_lla": scenario.provenance.get("roi_lla"),
         "receivers": scenario.n_receivers,
         "receivers_source": scenario.provenance.get("receivers"),
         "elevation_mask_deg": scenario.elevation_mask_deg,
@@ -100,6 +101,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         + (f"  (+{len(result['epochs_utc']) - 1} more)" if len(result["epochs_utc"]) > 1 else ""),
         f"orbits         {result['orbits']}  systems {', '.join(result['constellation'])}",
         f"receivers      {result['receivers']}  ({result['receivers_source']})",
+        f"ROI            {_roi_text(result['roi_lla'], scenario)}",
         f"region centre  {lat:.6f} deg, {lon:.6f} deg, {h:.1f} m",
         f"mask           {result['elevation_mask_deg']:g} deg",
         f"satellites     {len(result['satellites'])} above the mask from the region centre:",
@@ -123,11 +125,28 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _roi_text(roi_lla, scenario) -> str:
+    if not roi_lla:
+        return "not recorded"
+    from hapsplan.receivers import roi_polygon_enu
+
+    area_m2 = roi_polygon_enu(roi_lla, scenario.city.origin_lla).area
+    corners = ", ".join(f"({lat:.5f}, {lon:.5f})" for lat, lon in roi_lla)
+    return f"{len(roi_lla)} vertices, {area_m2 / 1e4:.2f} ha: {corners}"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every other input error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message} (see '{self.prog} --help').\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``hapsplan`` command."""
     from hapsplan import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hapsplan",
         description="Plan HAPS deployments that make GNSS positioning work in dense cities.",
     )
