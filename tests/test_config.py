@@ -127,3 +127,74 @@ def test_cli_config_prints_loadable_toml(tmp_path):
     path = tmp_path / "printed.toml"
     path.write_text(proc.stdout)
     assert load_config(path) == RunConfig()
+
+
+def _grid_city_geojson(path, n=6, block_deg=0.0012, lat0=52.5, lon0=13.4):
+    import json
+
+    features = []
+    for i in range(n):
+        for j in range(n):
+            lat, lon = lat0 + i * block_deg, lon0 + j * block_deg * 1.6
+            ring = [
+                [lon, lat],
+                [lon + block_deg, lat],
+                [lon + block_deg, lat + block_deg * 0.6],
+                [lon, lat + block_deg * 0.6],
+                [lon, lat],
+            ]
+            features.append(
+                {
+                    "type": "Feature",
+                    "properties": {"height_m": 30.0 + 5 * ((i + j) % 4)},
+                    "geometry": {"type": "Polygon", "coordinates": [ring]},
+                }
+            )
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def test_own_city_without_roi_uses_the_model_interior(tmp_path):
+    import numpy as np
+
+    from hapsplan.config import build_scenario
+
+    city = _grid_city_geojson(tmp_path / "grid.geojson")
+    config = parse_config(
+        {
+            "city": {
+                "source": str(city),
+                "height_property": "height_m",
+                "height_units": "m",
+                "ground_property": None,
+                "margin_m": 100.0,
+            },
+            "receivers": {"count": 12},
+        }
+    )
+    scenario = build_scenario(config)
+    lat, lon = scenario.receivers_lla[:, 0], scenario.receivers_lla[:, 1]
+    assert np.all((lat > 52.5) & (lat < 52.5 + 6 * 0.0012) & (lon > 13.4))
+    assert np.all(np.isfinite(scenario.satellite_only_crlb_m))
+    roi = np.asarray(scenario.provenance["roi_lla"])
+    assert roi.shape == (4, 2) and abs(scenario.region.center_lla[0] - roi[:, 0].mean()) < 1e-6
+
+
+def test_own_city_too_small_for_its_margin(tmp_path):
+    from hapsplan.config import build_scenario
+    from hapsplan.receivers import ReceiverError
+
+    city = _grid_city_geojson(tmp_path / "tiny.geojson", n=2)
+    config = parse_config(
+        {
+            "city": {
+                "source": str(city),
+                "height_property": "height_m",
+                "height_units": "m",
+                "ground_property": None,
+                "margin_m": 500.0,
+            }
+        }
+    )
+    with pytest.raises(ReceiverError, match="too small to keep a 500 m margin"):
+        build_scenario(config)

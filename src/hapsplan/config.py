@@ -90,7 +90,8 @@ class CityConfig(_Section):
     )
     roi_lla: list[tuple[Latitude, Longitude]] | None = Field(
         None,
-        description="Region of interest as (lat, lon) vertices; empty = the Wall Street corridor.",
+        description="Region of interest as (lat, lon) vertices; empty = the Wall Street "
+        "corridor for the embedded model, else the model's extent less margin_m.",
     )
     margin_m: float = Field(
         150.0, ge=0.0, description="Least distance from the ROI to the model's edge [m]."
@@ -469,7 +470,12 @@ def build_scenario(config: RunConfig, *, city=None, constellation=None):
 
     cc = config.city
     city = load_city(cc) if city is None else city
-    roi_lla = np.asarray(cc.roi_lla if cc.roi_lla is not None else receivers.WALL_STREET_ROI_LLA)
+    if cc.roi_lla is not None:
+        roi_lla = np.asarray(cc.roi_lla, dtype=float)
+    elif cc.source is None:
+        roi_lla = np.asarray(receivers.WALL_STREET_ROI_LLA, dtype=float)
+    else:
+        roi_lla = receivers.interior_roi_lla(city, cc.margin_m)
     roi_enu = receivers.roi_polygon_enu(roi_lla, city.origin_lla)
     center_lla = receivers.region_center_lla(roi_lla, city.origin_lla)
 

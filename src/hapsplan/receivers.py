@@ -142,6 +142,37 @@ def region_center_lla(roi_lla: ArrayLike, origin_lla: ArrayLike) -> NDArray[np.f
     return enu_to_lla(np.array([c.x, c.y, 0.0]), origin_lla)
 
 
+def interior_roi_lla(city: City, margin_m: float = DEFAULT_MARGIN_M) -> NDArray[np.float64]:
+    """The default ROI of a city other than Wall Street: its model box less ``margin_m``.
+
+    Parameters
+    ----------
+    city : City
+        City model.
+    margin_m : float
+        Distance kept from the edge of the model's footprint bounding box [m].
+
+    Returns
+    -------
+    (4, 2) float
+        Vertices (latitude [deg], longitude [deg]) of the shrunk box.
+
+    Raises
+    ------
+    ReceiverError
+        If the model is not larger than twice the margin in both directions.
+    """
+    x0, y0, x1, y1 = _model_box(city)
+    x0, y0, x1, y1 = x0 + margin_m, y0 + margin_m, x1 - margin_m, y1 - margin_m
+    if x1 <= x0 or y1 <= y0:
+        raise ReceiverError(
+            f"the city model ({city.source}) is too small to keep a {margin_m:g} m margin "
+            "around a region of interest; give city.roi_lla or a smaller city.margin_m"
+        )
+    corners = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+    return enu_to_lla(corners, city.origin_lla)[:, :2]
+
+
 def _model_box(city: City) -> tuple[float, float, float, float]:
     if city.footprints_enu_m:
         return tuple(float(x) for x in shapely.total_bounds(np.asarray(city.footprints_enu_m)))
