@@ -262,8 +262,8 @@ class OptimizerSettings:
         return dataclasses.replace(base, **overrides)
 
     def to_dict(self) -> dict[str, Any]:
-        """Field values as a JSON-friendly dict."""
-        return dataclasses.asdict(self)
+        """Field values as a JSON-friendly dict (all are scalars, so a shallow copy)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> OptimizerSettings:
