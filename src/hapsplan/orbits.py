@@ -461,7 +461,15 @@ def _parse_tle_text(
 TLE_MAX_AGE_DAYS = 30
 
 
-class TleConstellation:
+class _AtOneEpoch:
+    """``at(epoch)`` for a constellation that propagates epochs in batches (``at_many``)."""
+
+    def at(self, epoch_utc: datetime) -> SatelliteSet:
+        """Satellites at one tz-aware UTC epoch (see :meth:`at_many`)."""
+        return self.at_many([epoch_utc])[0]
+
+
+class TleConstellation(_AtOneEpoch):
     """Satellites from two-line element sets, propagated with SGP4.
 
     SGP4 (``sgp4.api.SatrecArray``, WGS-72 constants as in the official code) gives TEME
@@ -593,21 +601,6 @@ class TleConstellation:
             dut1_s=self._dut1_s,
         )
 
-    def at(self, epoch_utc: datetime) -> SatelliteSet:
-        """Satellites at one epoch.
-
-        Parameters
-        ----------
-        epoch_utc : datetime
-            Tz-aware epoch.
-
-        Returns
-        -------
-        SatelliteSet
-            All M satellites, ECEF [m].
-        """
-        return self.at_many([epoch_utc])[0]
-
     def at_many(self, epochs_utc: Sequence[datetime]) -> list[SatelliteSet]:
         """Satellites at T epochs, one vectorised SGP4 call over satellites x times.
 
@@ -708,7 +701,7 @@ def _full_gps_week(
     return week + 1024 * k, f"rollover {k} inferred from {ref.date().isoformat()}"
 
 
-class AlmanacConstellation:
+class AlmanacConstellation(_AtOneEpoch):
     """GPS satellites from an almanac, propagated with IS-GPS-200 Table 20-IV (no harmonics).
 
     Almanac orbits are good to a few km near the time of applicability and degrade slowly
@@ -922,10 +915,6 @@ class AlmanacConstellation:
             - OMEGA_EARTH_RAD_S * el["toa_s"]
         )
         return _plane_to_ecef(r, u, np.broadcast_to(el["i_rad"], tk.shape), node)
-
-    def at(self, epoch_utc: datetime) -> SatelliteSet:
-        """Satellites at one epoch (see :meth:`at_many`)."""
-        return self.at_many([epoch_utc])[0]
 
     def at_many(self, epochs_utc: Sequence[datetime]) -> list[SatelliteSet]:
         """Healthy almanac satellites at T epochs, vectorised over epochs x satellites.
@@ -1237,7 +1226,7 @@ def _parse_rinex_nav(text: str, where: str) -> tuple[float, _Records, _Records, 
     return version, kepler, glonass, skipped
 
 
-class RinexNavConstellation:
+class RinexNavConstellation(_AtOneEpoch):
     """Satellites from RINEX broadcast ephemerides (RINEX 2 GPS ``.n``, RINEX 3 mixed).
 
     For each satellite and epoch the record whose reference time (toe; toc for GLONASS) is
@@ -1328,10 +1317,6 @@ class RinexNavConstellation:
             raise ValueError(f"{self.source} has no records of systems {sorted(wanted)}.")
         return RinexNavConstellation(kep, glo, self.source, self._skipped, self._max_age_s)
 
-    def at(self, epoch_utc: datetime) -> SatelliteSet:
-        """Satellites at one epoch (see :meth:`at_many`)."""
-        return self.at_many([epoch_utc])[0]
-
     def at_many(self, epochs_utc: Sequence[datetime]) -> list[SatelliteSet]:
         """Satellites at T epochs, vectorised over epochs x satellites.
 
@@ -1414,7 +1399,7 @@ _GPS24_A_M = 26_559_700.0
 _GPS24_INC_DEG = 55.0
 
 
-class NominalConstellation:
+class NominalConstellation(_AtOneEpoch):
     """Circular nominal constellations (statistical geometry, not the real sky).
 
     Each slot has a circular Kepler orbit: with ``n = sqrt(mu / a^3)``,
@@ -1628,10 +1613,6 @@ class NominalConstellation:
             self._gha,
             self.source,
         )
-
-    def at(self, epoch_utc: datetime) -> SatelliteSet:
-        """Slots at one epoch (see :meth:`at_many`)."""
-        return self.at_many([epoch_utc])[0]
 
     def at_many(self, epochs_utc: Sequence[datetime]) -> list[SatelliteSet]:
         """Slot positions at T epochs, vectorised over epochs x slots.
