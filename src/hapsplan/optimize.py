@@ -1765,9 +1765,8 @@ class ASDNSGA2:
         pool_counts = np.concatenate([counts, off_counts])
         pool_pos = np.concatenate([pos, off_pos])
         pool_f1 = np.concatenate([f1, off_f1])
-        keep, rescued = environmental_selection(
-            pool_f1, pool_counts, self._dist_coords(pool_pos), s.population, s, rng
-        )
+        pool_z = np.concatenate([z, self._dist_coords(off_pos)])  # parents' z is known
+        keep, rescued = environmental_selection(pool_f1, pool_counts, pool_z, s.population, s, rng)
         stats["elite_rescued"] = rescued
         new_counts, new_pos, new_f1 = pool_counts[keep], pool_pos[keep], pool_f1[keep]
         generation = state.generation + 1
