@@ -139,19 +139,19 @@ def test_norm_last_axis_bit_identical_to_numpy_norm():
 @pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("n", [1, 5, 4096, 10_001, 100_000])
 def test_split_over_threads_covers_every_ray_once(n, threads):
-    from hapsplan.visibility import _split_over_threads
+    from hapsplan.visibility import split_over_threads
 
     hits = np.zeros(n, dtype=np.int64)
 
     def work(s):
         hits[s] += 1
 
-    _split_over_threads(n, threads, work)
+    split_over_threads(n, threads, work)
     assert (hits == 1).all()
 
 
 def test_split_over_threads_from_a_worker_of_its_own_pool_does_not_hang():
-    from hapsplan.visibility import _pool, _split_over_threads
+    from hapsplan.visibility import _pool, split_over_threads
 
     def nested():
         hits = np.zeros(50_000, dtype=np.int64)
@@ -159,7 +159,7 @@ def test_split_over_threads_from_a_worker_of_its_own_pool_does_not_hang():
         def work(s):
             hits[s] += 1
 
-        _split_over_threads(len(hits), 2, work)  # its only helper thread is this one
+        split_over_threads(len(hits), 2, work)  # its only helper thread is this one
         return hits
 
     assert (_pool(1).submit(nested).result(timeout=30) == 1).all()

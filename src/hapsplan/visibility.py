@@ -59,6 +59,7 @@ __all__ = [
     "los_matrix",
     "los_pairs",
     "elevation_mask",
+    "split_over_threads",
     "segment_blocked_by_prisms_exact",
 ]
 
@@ -102,7 +103,7 @@ def _nested() -> bool:
     return getattr(_IN_SPLIT, "active", False)
 
 
-def _split_over_threads(
+def split_over_threads(
     n: int, threads: int, work: Callable[[slice], None], *, n_chunks: int | None = None
 ) -> None:
     """Run ``work(chunk)`` over contiguous chunks of ``range(n)`` on ``threads`` threads.
@@ -248,7 +249,7 @@ class OcclusionEngine:
         def work(s: slice) -> None:
             out[s] = self._run(o32[s], d32[s], L32[s])
 
-        _split_over_threads(n, threads, work)
+        split_over_threads(n, threads, work)
         return out
 
 
@@ -344,7 +345,7 @@ def los_pairs(
     def work(s: slice) -> None:
         out[s] = _los_serial(engine, rx[s], src[s])
 
-    _split_over_threads(n, threads, work)
+    split_over_threads(n, threads, work)
     return out
 
 
