@@ -1,6 +1,7 @@
 """Physical and geodetic constants, each with its source.
 
-All values are SI. Names carry their unit.
+All values are SI. Names carry their unit. References: NIMA TR8350.2 (WGS-84), IS-GPS-200
+(GPS), the Galileo OS SIS ICD, BDS-SIS-ICD-B1I and the GLONASS ICD, cited per constant.
 """
 
 #: WGS-84 semi-major axis [m] (NIMA TR8350.2, Table 3.1).

@@ -17,7 +17,8 @@ numbers ``(c, sum psi u, sum psi u u^T)``, which simply add when links are added
 the satellites' share is computed once per receiver and reused for every HAPS candidate.
 
 The sign of ``h`` does not matter (``diag(-1, -1, -1, 1)`` is orthogonal), and neither does
-the frame of ``u`` (the trace is rotation invariant).
+the frame of ``u`` (the trace is rotation invariant). Derivation, bounds and checks:
+``docs/theory.md`` §3 and §5.
 """
 
 from __future__ import annotations

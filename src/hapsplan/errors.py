@@ -3,14 +3,14 @@
 Each link contributes ``psi * h^T h`` to the Fisher information matrix, where ``psi`` is the
 Fisher information of the pseudorange error density with respect to a shift of its
 location (paper eq. (5)). For a Gaussian ``psi = 1/sigma^2``; for a Gaussian mixture it has
-no closed form and is integrated numerically, as the paper does.
+no closed form and is integrated numerically, as the paper does (``docs/theory.md`` §3-§4).
 
 References
 ----------
 .. [1] S. M. Kay, *Fundamentals of Statistical Signal Processing: Estimation Theory*,
        Prentice Hall, 1993, Sec. 3.
 .. [2] H. Zheng, M. Atia, H. Yanikomeroglu, "Optimized Deployment of HAPS Systems for GNSS
-       Localization Enhancement in Urban Environments", Table I.
+       Localization Enhancement in Urban Environments", arXiv:2602.07876v1, Table I.
 """
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def fisher_information(model: ErrorModel) -> float:
     A Gaussian gives ``1 / sigma^2`` in closed form. A mixture is integrated with
     composite Simpson quadrature on a uniform grid covering every component to
     ``QUADRATURE_HALF_WIDTH_SIGMA`` standard deviations, evaluating the integrand in the log
-    domain so that the tails give no 0/0 (see ``docs/theory.md``).
+    domain so that the tails give no 0/0 (``docs/theory.md`` §4).
 
     Parameters
     ----------

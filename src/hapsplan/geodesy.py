@@ -1,5 +1,7 @@
 """WGS-84 geodesy: geodetic <-> ECEF <-> local east-north-up, and look angles.
 
+The formulas and their checks are in ``docs/theory.md`` §1.
+
 Conventions
 -----------
 * Arrays are ``(..., 3)`` with the coordinate on the last axis and broadcast over the

@@ -11,6 +11,8 @@ buildings beyond the model's edge would make HAPS links look LOS). This module p
   at least ``clearance_m`` from every footprint and inside a margin from the model edge;
 * :func:`load_receivers_csv` / :func:`save_receivers_csv` for user-given receivers.
 
+The sampling rule and the edge margin are explained in ``docs/theory.md`` §8.
+
 Receiver height
 ---------------
 A receiver stands ``height_m`` (1.5 m, a handheld) above the local ground, taken as the
@@ -58,8 +60,8 @@ __all__ = [
 #:
 #: Margin from the edge of the shipped model's footprint bounding box (lon -74.01792 ...
 #: -73.99603, lat 40.70305 ... 40.71499): west 467 m, south 200 m, east 949 m, north 731 m,
-#: so **200 m** at the least (towards the model's southern cut at 40.703 N). gnss.md §3
-#: notes that a 200-290 m building blocks a 10 deg source out to 1.1-1.6 km, so a margin of
+#: so **200 m** at the least (towards the model's southern cut at 40.703 N). A 200-290 m
+#: building blocks a 10 deg source out to 1.1-1.6 km (``docs/theory.md`` §8), so a margin of
 #: that size would be needed to rule out edge effects for the lowest HAPS; this model (1.85 x
 #: 1.33 km) cannot give it anywhere, and 200 m is what it gives. Edge effects therefore
 #: remain possible for sources below about 45 deg seen towards the south.

@@ -9,11 +9,11 @@ The feasible set ``S`` of the paper [HAPS]_ (Sec. II, eq. (2c)-(2d)) is, for eve
 a conical shell segment in the sky. All coordinates are in the east-north-up (ENU) frame of
 ``p_c`` [m] (``docs/design.md``); the elevation is measured from the local horizontal plane of
 ``p_c`` (geodetic up), so the cone is exact in that frame, while the altitude shells are offset
-surfaces of the ellipsoid, not spheres (algorithm.md pitfall P9: at the cone edge the ENU up
-coordinate is ~0.75-1.1 km below the altitude).
+surfaces of the ellipsoid, not spheres (at the cone edge the ENU up coordinate is ~0.75-1.1 km
+below the altitude; ``docs/theory.md`` §7).
 
-Projection (algorithm.md Sec. 2.6, made exact for the ellipsoid)
------------------------------------------------------------------
+Projection (``docs/theory.md`` §7, exact on the ellipsoid)
+-----------------------------------------------------------
 The nearest point of ``S`` to an exterior query ``q`` lies on one of the boundary pieces; the
 candidates are
 
@@ -24,7 +24,7 @@ candidates are
 2. the nearest point of the cone band: the orthogonal projection of ``q`` onto the cone
    generator at ``q``'s azimuth, with the slant range clipped to the two edge (corner) ranges
    ``t(h_min)``, ``t(h_max)`` of that azimuth. The edge ranges start from the spherical formula
-   of algorithm.md Sec. 2.6 with the azimuth-dependent normal radius of curvature
+   ``t(h)`` of ``docs/theory.md`` §7 with the azimuth-dependent normal radius of curvature
    ``1/R(alpha) = cos^2(alpha)/M + sin^2(alpha)/N`` at ``p_c`` (Euler) and are then refined by
    Newton steps on the true geodetic altitude along the ray (the gradient of the geodetic height
    is the unit ellipsoid normal), converged to ``< 1e-7`` m in altitude;
@@ -84,7 +84,8 @@ class HapsRegion:
     Notes
     -----
     Instances are immutable and hashable; ``center_lla`` is stored as a read-only float array.
-    Derived quantities (operator box, edge ranges) are computed once and cached.
+    Derived quantities (frame rotation, radii of curvature, operator box) are computed once
+    and cached.
     """
 
     center_lla: np.ndarray
@@ -192,30 +193,6 @@ class HapsRegion:
         )
         return up_ecef @ self._rot.T
 
-    def edge_slant_range_m(self, azimuth_deg: ArrayLike, alt_m: ArrayLike) -> NDArray[np.float64]:
-        """Slant range [m] from ``p_c`` to the cone edge at a given true geodetic altitude.
-
-        Spherical start (algorithm.md Sec. 2.6, ``t(h)`` with the normal radius of curvature
-        ``R(alpha)`` of the azimuth) followed by Newton steps on the geodetic altitude along
-        the ray until it matches ``alt_m`` to ``1e-7`` m.
-
-        Parameters
-        ----------
-        azimuth_deg : (...) float
-            Azimuth clockwise from north [deg].
-        alt_m : (...) float
-            Geodetic altitude [m], broadcast against ``azimuth_deg``.
-
-        Returns
-        -------
-        (...) float
-            Slant range ``t`` [m]; the edge point is ``t * d(azimuth)``.
-        """
-        az = np.radians(np.asarray(azimuth_deg, dtype=float))
-        h = np.asarray(alt_m, dtype=float)
-        az, h = np.broadcast_arrays(az, h)
-        return self._edge_range(az, h)
-
     def _edge_range(
         self, az_rad: NDArray[np.float64], alt_m: NDArray[np.float64]
     ) -> NDArray[np.float64]:
@@ -273,7 +250,7 @@ class HapsRegion:
     def box_enu_m(self) -> NDArray[np.float64]:
         """Operator box ``[[e_lo, n_lo, u_lo], [e_hi, n_hi, u_hi]]`` [m]: bounding box of ``S``.
 
-        Computed numerically (algorithm.md Sec. 3): the horizontal half-width is the largest
+        Computed numerically (``docs/theory.md`` §7): the horizontal half-width is the largest
         horizontal distance of the upper edge curve ``h = h_max`` over all azimuths, the lowest
         up coordinate is that of the lower edge curve ``h = h_min`` and the highest is
         ``h_max - h_c`` (straight above ``p_c``, where ENU up is the ellipsoid normal). A 1 cm
@@ -308,8 +285,8 @@ class HapsRegion:
     def project(self, enu_m: ArrayLike) -> NDArray[np.float64]:
         """Nearest feasible point of ENU positions ``(..., 3)`` [m] (Euclidean, i.e. ECEF).
 
-        Exact nearest-point projection onto ``S`` (see the module notes; algorithm.md
-        Sec. 2.6 and paper Sec. III-D "projected back to the nearest valid point"). Feasible
+        Exact nearest-point projection onto ``S`` (see the module notes; ``docs/theory.md`` §7
+        and paper Sec. III-D "projected back to the nearest valid point"). Feasible
         points (within 1e-6 m) are returned unchanged, so the map is idempotent.
 
         Parameters
@@ -375,8 +352,8 @@ class HapsRegion:
     def sample(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         """Draw ``n`` positions uniformly (in ENU volume) from ``S``.
 
-        Rejection sampling in :attr:`box_enu_m` (algorithm.md Sec. 2.9 step 1); about half of
-        the box is feasible.
+        Rejection sampling in :attr:`box_enu_m` (``docs/theory.md`` §7); about half of the box
+        is feasible.
 
         Parameters
         ----------

@@ -10,8 +10,8 @@ Grazing-ray rule
 ----------------
 When a segment merely touches a building (it runs along a wall, through a roof edge or a
 corner), whether the link is LOS is not defined by the geometry, and float32 ray tracers
-answer either way depending on rounding (gnss.md, user request 7; Sionna issue #653).
-hapsplan fixes the answer, engine-independently, as follows:
+answer either way depending on rounding (``docs/theory.md`` §6). hapsplan fixes the answer,
+engine-independently, as follows:
 
 1. Each segment starts :data:`RAY_START_OFFSET_M` (1 mm) from the receiver, towards the
    source, so a receiver standing on a surface never occludes itself.
@@ -25,8 +25,8 @@ Any segment that stays outside the interior of the original prisms is therefore 
 tolerance is **LOS**, in every engine. Only segments that penetrate a building by more than
 about 1 cm are NLOS. A 1 cm tolerance is far below the accuracy of any city model
 (footprints simplified to about 1 m) and well above Embree's float32 precision in the local
-frame (about 0.2 mm at 2 km; raytracing.md found float32/float64 disagreements only for
-rays within 1 cm of an edge). The same rule is used by the exact oracle, so both engines
+frame (about 0.2 mm at 2 km; float32 and float64 engines disagree only on rays within about
+1 cm of an edge, ``docs/theory.md`` §6). The same rule is used by the exact oracle, so both engines
 answer the same question. General meshes (``City.from_mesh``/``from_mitsuba``) cannot be
 eroded robustly; for them only rule 1 applies and a ray within about 0.2 mm of an edge
 may go either way (float32 rounding).
@@ -414,7 +414,7 @@ def elevation_mask(
     -------
     (N, M) bool
         ``el >= mask_deg``, the geometric elevation taken from each receiver's own geodetic
-        up (:func:`hapsplan.geodesy.look_angles`).
+        up (:func:`hapsplan.geodesy.look_angles`; ``docs/theory.md`` §2).
     """
     el_deg = look_angles(rx_ecef_m, src_ecef_m)[..., 1]
     return el_deg >= mask_deg
