@@ -1,0 +1,53 @@
+"""3D city models: buildings as one triangle mesh in a local ENU frame.
+
+Layout (one module per concept; the loaders sit below the model and never import it):
+
+============================  ================================================================
+module                        concept
+============================  ================================================================
+:mod:`.model`                 :class:`City`: mesh, footprints, origin, LOS, ``from_*``
+:mod:`.records`               :class:`LoadReport`, and the loader results
+                              :class:`FootprintSet` (2.5D) and :class:`MeshScene` (triangles)
+:mod:`.extrude`               footprints to prisms (:func:`extrude_prisms`)
+:mod:`.shadow`                footprints of a general mesh (its vertical shadow)
+:mod:`.geojson`               GeoJSON footprints (:func:`load_geojson`)
+:mod:`.osm`                   OpenStreetMap XML (:func:`load_osm`)
+:mod:`.mesh`                  PLY/OBJ/STL/glTF meshes (:func:`load_mesh`)
+:mod:`.mitsuba`               Mitsuba 3 / Sionna RT scenes (:func:`load_mitsuba`)
+:mod:`.wall_street`           the embedded Lower Manhattan model (:func:`load_wall_street`)
+:mod:`.units`                 length tags (:func:`parse_length_m`)
+:mod:`.files`                 file checks, safe XML, origin checks
+:mod:`.errors`                :class:`CityError`
+============================  ================================================================
+
+A new format is a new module with a ``load_<format>`` function returning one of the two
+records, and a one-line ``City.from_<format>`` in :mod:`.model`.
+"""
+
+from hapsplan.city.errors import CityError
+from hapsplan.city.extrude import extrude_prisms
+from hapsplan.city.geojson import load_geojson
+from hapsplan.city.mesh import load_mesh
+from hapsplan.city.mitsuba import load_mitsuba
+from hapsplan.city.model import City
+from hapsplan.city.osm import load_osm
+from hapsplan.city.records import FootprintSet, LoadReport, MeshScene
+from hapsplan.city.units import METRES_PER_LEVEL_M, parse_length_m
+from hapsplan.city.wall_street import WALL_STREET_GEOJSON, load_wall_street
+
+__all__ = [
+    "CityError",
+    "LoadReport",
+    "FootprintSet",
+    "MeshScene",
+    "City",
+    "extrude_prisms",
+    "parse_length_m",
+    "load_geojson",
+    "load_osm",
+    "load_mesh",
+    "load_mitsuba",
+    "load_wall_street",
+    "METRES_PER_LEVEL_M",
+    "WALL_STREET_GEOJSON",
+]
