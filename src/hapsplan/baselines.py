@@ -1379,8 +1379,8 @@ def compare_command(
     int
         Exit status 0.
     """
-    from hapsplan.config import build_scenario
     from hapsplan.runner import atomic_write_text, optimizer_settings
+    from hapsplan.scenario import Scenario
 
     if int(seeds) < 1:
         raise ValueError(f"--seeds must be at least 1, got {seeds}")
@@ -1396,7 +1396,7 @@ def compare_command(
         print(f"compare: {msg}", file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    scenario = build_scenario(config)
+    scenario = Scenario.from_config(config)
     settings = optimizer_settings(config)
     first = config.optimizer.seed
     log(
