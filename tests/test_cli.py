@@ -53,6 +53,18 @@ def test_evaluate_json_contract_matches_the_python_api(small_config):
     assert all(
         s["el_deg"] >= 10.0 and 0 <= s["az_deg"] < 360 and s["name"] for s in out["satellites"]
     )
+    # the CLI prints the API's result, key for key and in the same order
+    api = scenario.evaluate([[40.95, -74.0098, 20000.0]]).to_dict()
+    assert list(out) == list(api)
+    assert out == json.loads(json.dumps(api))
+
+
+def test_evaluation_without_haps_has_no_haps_keys(small_config):
+    result = Scenario.from_toml(small_config).evaluate()
+    assert result.haps is None and "haps" not in result.to_dict()
+    assert "with_haps_mean_crlb_m" not in result.to_dict()
+    assert result.receivers == 15 and result.roi_area_m2 > 0
+    assert result.to_dict()["epoch_utc"] == result.epochs_utc[0]
 
 
 def test_evaluate_text_names_its_inputs(small_config):

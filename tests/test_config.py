@@ -7,6 +7,7 @@ import tomllib
 import pytest
 
 from hapsplan.config import ConfigError, RunConfig, load_config, parse_config, to_commented_toml
+from hapsplan.scenario import Scenario
 
 
 def test_default_round_trips_through_commented_toml(tmp_path):
@@ -157,8 +158,6 @@ def _grid_city_geojson(path, n=6, block_deg=0.0012, lat0=52.5, lon0=13.4):
 def test_own_city_without_roi_uses_the_model_interior(tmp_path):
     import numpy as np
 
-    from hapsplan.config import build_scenario
-
     city = _grid_city_geojson(tmp_path / "grid.geojson")
     config = parse_config(
         {
@@ -172,7 +171,7 @@ def test_own_city_without_roi_uses_the_model_interior(tmp_path):
             "receivers": {"count": 12},
         }
     )
-    scenario = build_scenario(config)
+    scenario = Scenario.from_config(config)
     lat, lon = scenario.receivers_lla[:, 0], scenario.receivers_lla[:, 1]
     assert np.all((lat > 52.5) & (lat < 52.5 + 6 * 0.0012) & (lon > 13.4))
     assert np.all(np.isfinite(scenario.satellite_only_crlb_m))
@@ -181,7 +180,6 @@ def test_own_city_without_roi_uses_the_model_interior(tmp_path):
 
 
 def test_own_city_too_small_for_its_margin(tmp_path):
-    from hapsplan.config import build_scenario
     from hapsplan.receivers import ReceiverError
 
     city = _grid_city_geojson(tmp_path / "tiny.geojson", n=2)
@@ -197,4 +195,4 @@ def test_own_city_too_small_for_its_margin(tmp_path):
         }
     )
     with pytest.raises(ReceiverError, match="too small to keep a 500 m margin"):
-        build_scenario(config)
+        Scenario.from_config(config)

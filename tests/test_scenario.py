@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import shapely
 
-from hapsplan import City, Scenario, geodesy
+from hapsplan import City, Scenario, build, geodesy
+from hapsplan.config import RunConfig
 from hapsplan.crlb import fisher_matrix
-from hapsplan.errors import PAPER_TABLE_I
+from hapsplan.errors import PAPER_TABLE_I, Gaussian
 from hapsplan.orbits import NominalConstellation
 from hapsplan.region import HapsRegion
 
@@ -155,3 +156,24 @@ def test_region_to_city_frame_matches_geodesy(canyon_scenario):
     x = rng.uniform([-1e5, -1e5, 1.7e4], [1e5, 1e5, 2.2e4], size=(20, 3))
     via_ecef = geodesy.ecef_to_enu(geodesy.enu_to_ecef(x, s.region.center_lla), s.city.origin_lla)
     np.testing.assert_allclose(s.region_to_city_enu(x), via_ecef, atol=1e-6)
+
+
+def test_a_scenario_around_loaded_parts_is_the_fresh_one():
+    config = RunConfig.model_validate({"receivers": {"count": 20, "seed": 7}})
+    fresh = Scenario.from_config(config)
+    kept = Scenario.from_config(
+        config, city=build.load_city(config.city), constellation=build.load_orbits(config.orbits)
+    )
+    np.testing.assert_array_equal(kept.receivers_enu_m, fresh.receivers_enu_m)
+    np.testing.assert_array_equal(kept.satellites[0].ecef_m, fresh.satellites[0].ecef_m)
+    np.testing.assert_array_equal(kept.satellite_only_crlb_m, fresh.satellite_only_crlb_m)
+    assert kept.provenance == fresh.provenance
+    np.testing.assert_array_equal(kept.region.center_lla, fresh.region.center_lla)
+
+
+def test_error_models_come_from_the_configuration():
+    haps_los = {"kind": "gaussian", "sigma_m": 3.0}
+    config = RunConfig.model_validate({"errors": {"haps": {"los": haps_los}}})
+    haps = build.link_error_models(config.errors.haps)
+    assert haps.los == Gaussian(3.0) and haps.nlos == PAPER_TABLE_I["haps"].nlos
+    assert build.link_error_models(config.errors.satellite) == PAPER_TABLE_I["satellite"]

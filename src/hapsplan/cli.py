@@ -1,5 +1,9 @@
 """The ``hapsplan`` command line: a thin layer over the Python API.
 
+Only this module prints and turns outcomes into exit statuses; the commands' modules
+(scenario, runner, report, baselines, sweep) return data. Those modules are imported when
+their command runs, since they pull in scipy, trimesh, matplotlib, pymoo or Dask.
+
 Bad input (files, values, configuration keys) ends with one sentence on stderr and exit
 status 2; ``--debug`` shows the traceback instead.
 """
@@ -11,6 +15,9 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+
+from hapsplan import __version__
+from hapsplan.config import RunConfig, load_config, parse_config, to_commented_toml
 
 EXIT_BAD_INPUT = 2
 
@@ -26,8 +33,6 @@ def _haps_arg(text: str) -> tuple[float, float, float]:
 
 
 def _load_run_config(args: argparse.Namespace):
-    from hapsplan.config import RunConfig, load_config, parse_config
-
     config = load_config(args.config) if args.config else RunConfig()
     overrides = {}
     if getattr(args, "receivers", None) is not None:
@@ -52,44 +57,18 @@ def _load_run_config(args: argparse.Namespace):
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
-    from hapsplan.config import RunConfig, to_commented_toml
-
     sys.stdout.write(to_commented_toml(RunConfig()))
     return 0
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    import numpy as np
-
+    # scenario pulls in scipy, trimesh and Embree: imported when the command runs, so that
+    # ``hapsplan --help`` and ``hapsplan config`` start at once
     from hapsplan.scenario import Scenario
 
     config, _ = _load_run_config(args)
-    scenario = Scenario.from_config(config)
-    sat_only = scenario.satellite_only_crlb_m
-    result = {
-        "epoch_utc": scenario.epochs_utc[0].isoformat().replace("+00:00", "Z"),
-        "epochs_utc": [e.isoformat().replace("+00:00", "Z") for e in scenario.epochs_utc],
-        "city": scenario.provenance.get("city"),
-        "orbits": scenario.provenance.get("orbits"),
-        "constellation": scenario.provenance.get("systems"),
-        "region_center_lla": [float(v) for v in scenario.region.center_lla],
-        "roi_lla": scenario.provenance.get("roi_lla"),
-        "receivers": scenario.n_receivers,
-        "receivers_source": scenario.provenance.get("receivers"),
-        "elevation_mask_deg": scenario.elevation_mask_deg,
-        "los_share": scenario.satellite_los_share(),
-        "satellite_links": int(sum(lk["visible"].sum() for lk in scenario.satellite_links)),
-        "satellite_only_mean_crlb_m": float(np.mean(sat_only)),
-        "satellite_only_unobservable_receivers": int(np.count_nonzero(~np.isfinite(sat_only))),
-        "satellites": scenario.region_center_satellites(),
-    }
-    if args.haps:
-        with_haps = scenario.crlb_m(np.asarray(args.haps, dtype=float))
-        result["haps"] = [
-            {"lat_deg": lat, "lon_deg": lon, "alt_m": alt} for lat, lon, alt in args.haps
-        ]
-        result["with_haps_mean_crlb_m"] = float(np.mean(with_haps))
-        result["with_haps_unobservable_receivers"] = int(np.count_nonzero(~np.isfinite(with_haps)))
+    evaluation = Scenario.from_config(config).evaluate(args.haps)
+    result = evaluation.to_dict()
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -101,7 +80,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         + (f"  (+{len(result['epochs_utc']) - 1} more)" if len(result["epochs_utc"]) > 1 else ""),
         f"orbits         {result['orbits']}  systems {', '.join(result['constellation'])}",
         f"receivers      {result['receivers']}  ({result['receivers_source']})",
-        f"ROI            {_roi_text(result['roi_lla'], scenario)}",
+        f"ROI            {_roi_text(result['roi_lla'], evaluation.roi_area_m2)}",
         f"region centre  {lat:.6f} deg, {lon:.6f} deg, {h:.1f} m",
         f"mask           {result['elevation_mask_deg']:g} deg",
         f"satellites     {len(result['satellites'])} above the mask from the region centre:",
@@ -125,12 +104,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _roi_text(roi_lla, scenario) -> str:
+def _roi_text(roi_lla, area_m2: float | None) -> str:
     if not roi_lla:
         return "not recorded"
-    from hapsplan.receivers import roi_polygon_enu
-
-    area_m2 = roi_polygon_enu(roi_lla, scenario.city.origin_lla).area
     corners = ", ".join(f"({lat:.5f}, {lon:.5f})" for lat, lon in roi_lla)
     return f"{len(roi_lla)} vertices, {area_m2 / 1e4:.2f} ha: {corners}"
 
@@ -144,8 +120,6 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``hapsplan`` command."""
-    from hapsplan import __version__
-
     parser = _Parser(
         prog="hapsplan",
         description="Plan HAPS deployments that make GNSS positioning work in dense cities.",
@@ -203,24 +177,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _GenerationProgress:
+    """The ``run`` command's progress: a bar on a terminal, else one line per generation.
+
+    Passed to :func:`hapsplan.runner.run_experiment` as its ``progress`` callback; the bar
+    starts at the first generation reported (later than 1 on ``--resume``).
+    """
+
+    def __init__(self) -> None:
+        self._bar = None
+
+    def __call__(self, rec, total: int) -> None:
+        text = f"N={rec.best_count} CRLB={rec.best_f1:.2f} m" + (
+            "" if rec.best_feasible else " (infeasible)"
+        )
+        if self._bar is None and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, initial=rec.generation - 1, unit="gen", file=sys.stderr)
+        if self._bar is not None:
+            self._bar.set_postfix_str(text, refresh=False)
+            self._bar.update(1)
+            if rec.generation >= total:
+                self.close()
+        else:
+            print(
+                f"generation {rec.generation}/{total}: {text}, {rec.evaluations} evaluations",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    # pymoo, trimesh and matplotlib: imported when the command runs
     from hapsplan.runner import RunInterrupted, run_experiment
 
     if args.resume is not None:
         config, overrides = None, {}
     else:
         config, overrides = _load_run_config(args)
+    progress = None if args.quiet else _GenerationProgress()
     try:
         summary = run_experiment(
             config,
             args.resume if args.resume is not None else None,
             resume=args.resume is not None,
-            progress=not args.quiet,
+            progress=progress,
             overrides=overrides,
         )
     except RunInterrupted as exc:
         print(f"hapsplan: {exc}", file=sys.stderr)
         return 130
+    finally:
+        if progress is not None:
+            progress.close()
     best = summary["best"]
     print(
         f"{summary['outcome']}: mean 3D CRLB {best['mean_crlb_m']:.2f} m with {best['count']} "
@@ -231,7 +246,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from hapsplan import report
+    from hapsplan import report  # matplotlib and plotly: imported when the command runs
 
     written = report.regenerate(args.run_dir)
     print(f"wrote {len(written)} files to {args.run_dir}")
@@ -246,15 +261,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from hapsplan import sweep
+    from hapsplan import sweep  # Dask and matplotlib: imported when the command runs
 
-    return sweep.sweep_command(
-        args.sweep_file,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        out=args.out,
-        resume=args.resume,
-    )
+    try:
+        rows = sweep.execute_sweep(
+            args.sweep_file,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            out=args.out,
+            resume=args.resume,
+        )
+    except KeyboardInterrupt:
+        again = f"hapsplan sweep --resume {args.sweep_file}" + (
+            f" --out {args.out}" if args.out else ""
+        )
+        print(f"hapsplan: sweep interrupted; continue with '{again}'", file=sys.stderr)
+        return 130
+    return 1 if any(row["status"] == "failed" for row in rows.values()) else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -5,6 +5,10 @@ paper's Wall Street experiment; ``hapsplan config`` prints them as commented TOM
 :func:`load_config` reads such a file back. Validation errors become one sentence
 (:class:`ConfigError`) naming the key, the allowed range with its unit and, for unknown keys,
 the nearest valid key.
+
+This module is the schema alone: turning a configuration into a city, orbits, receivers
+and error models is :mod:`hapsplan.build`, and into a scenario
+:meth:`hapsplan.scenario.Scenario.from_config`.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import tomli_w
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -31,6 +36,7 @@ __all__ = [
     "OrbitsConfig",
     "HapsConfig",
     "ErrorModelConfig",
+    "LinkModelsConfig",
     "ErrorsConfig",
     "OptimizerConfig",
     "OutputConfig",
@@ -38,9 +44,7 @@ __all__ = [
     "load_config",
     "read_toml",
     "parse_config",
-    "build_scenario",
-    "load_city",
-    "load_orbits",
+    "config_reference_markdown",
     "to_commented_toml",
 ]
 
@@ -240,14 +244,6 @@ class ErrorModelConfig(_Section):
                 raise ValueError("mixture weights must sum to 1")
         return self
 
-    def build(self):
-        """The :mod:`hapsplan.errors` model."""
-        from hapsplan.errors import Gaussian, GaussianMixture
-
-        if self.kind == "gaussian":
-            return Gaussian(self.sigma_m)
-        return GaussianMixture(tuple(self.means_m), tuple(self.sigmas_m), tuple(self.weights))
-
 
 def _gauss(sigma_m: float) -> ErrorModelConfig:
     return ErrorModelConfig(kind="gaussian", sigma_m=sigma_m)
@@ -443,137 +439,8 @@ def load_config(path: str | Path) -> RunConfig:
     return parse_config(data, where=str(path))
 
 
-# --------------------------------------------------------------------------- building
-def build_scenario(config: RunConfig, *, city=None, constellation=None):
-    """Build the :class:`hapsplan.scenario.Scenario` a configuration describes.
-
-    Parameters
-    ----------
-    config : RunConfig
-        The validated configuration.
-    city : City, optional
-        The city ``config.city`` names, already loaded (:func:`load_city`); a sweep worker
-        passes the one it keeps, so its mesh and Embree scene are built once per worker.
-    constellation : optional
-        The orbits ``config.orbits`` names, already loaded (:func:`load_orbits`).
-
-    Returns
-    -------
-    Scenario
-    """
-    import numpy as np
-
-    from hapsplan import orbits, receivers
-    from hapsplan.errors import LinkErrorModels
-    from hapsplan.region import HapsRegion
-    from hapsplan.scenario import Scenario
-
-    cc = config.city
-    city = load_city(cc) if city is None else city
-    if cc.roi_lla is not None:
-        roi_lla = np.asarray(cc.roi_lla, dtype=float)
-    elif cc.source is None:
-        roi_lla = np.asarray(receivers.WALL_STREET_ROI_LLA, dtype=float)
-    else:
-        roi_lla = receivers.interior_roi_lla(city, cc.margin_m)
-    roi_enu = receivers.roi_polygon_enu(roi_lla, city.origin_lla)
-    center_lla = receivers.region_center_lla(roi_lla, city.origin_lla)
-
-    rc = config.receivers
-    if rc.csv is not None:
-        rx_enu = receivers.load_receivers_csv(rc.csv, city.origin_lla)
-        rx_source = f"csv:{rc.csv}"
-    else:
-        rx_enu = receivers.sample_street_receivers(
-            city,
-            rc.count,
-            roi_enu,
-            clearance_m=rc.clearance_m,
-            height_m=rc.height_m,
-            margin_m=cc.margin_m,
-            seed=rc.seed,
-        )
-        rx_source = f"sampled: {rc.count} street points, seed {rc.seed}"
-
-    oc = config.orbits
-    constellation = load_orbits(oc) if constellation is None else constellation
-    epochs = oc.resolved_epochs_utc(orbits.DEFAULT_EPOCH_UTC)
-    sat_sets = tuple(s.select(oc.systems) for s in constellation.at_many(epochs))
-
-    hc = config.haps
-    region = HapsRegion(
-        center_lla=np.asarray(center_lla, dtype=float),
-        alt_min_m=hc.alt_min_m,
-        alt_max_m=hc.alt_max_m,
-        min_elevation_deg=hc.min_elevation_deg,
-    )
-    ec = config.errors
-    return Scenario(
-        city=city,
-        receivers_enu_m=rx_enu,
-        satellites=sat_sets,
-        region=region,
-        satellite_errors=LinkErrorModels(ec.satellite.los.build(), ec.satellite.nlos.build()),
-        haps_errors=LinkErrorModels(ec.haps.los.build(), ec.haps.nlos.build()),
-        elevation_mask_deg=oc.elevation_mask_deg,
-        time_aggregate=oc.time_aggregate,
-        provenance={
-            "city": city.source,
-            "receivers": rx_source,
-            "orbits": constellation.source,
-            "systems": list(oc.systems),
-            "epochs_utc": [e.isoformat() for e in epochs],
-            "roi_lla": roi_lla.tolist(),
-        },
-    )
-
-
-def load_orbits(oc: OrbitsConfig):
-    """Load the constellation an ``[orbits]`` section names (not yet at any epoch)."""
-    from hapsplan import orbits
-
-    if oc.source == "tle" and oc.path is None:
-        return orbits.default_constellation()
-    return orbits.load_constellation(oc.source, oc.path, systems=oc.systems)
-
-
-def load_city(cc: CityConfig):
-    """Load the :class:`hapsplan.city.City` a ``[city]`` section names."""
-    from hapsplan.city import City
-
-    if cc.source is None:
-        return City.wall_street()
-    fmt = cc.format
-    if fmt == "auto":
-        suffix = cc.source.suffix.lower()
-        fmt = {
-            ".geojson": "geojson",
-            ".json": "geojson",
-            ".osm": "osm",
-            ".xml": "mitsuba",
-        }.get(suffix, "mesh")
-    origin = None if cc.origin_lla is None else list(cc.origin_lla)
-    if fmt == "geojson":
-        return City.from_geojson(
-            cc.source,
-            origin,
-            height_property=cc.height_property,
-            ground_property=cc.ground_property,
-            units=cc.height_units,
-        )
-    if fmt == "osm":
-        return City.from_osm(cc.source, origin, metres_per_level=cc.metres_per_level)
-    if origin is None:
-        raise ConfigError(f"city.origin_lla is required for the {fmt} city {cc.source}.")
-    if fmt == "mitsuba":
-        return City.from_mitsuba(cc.source, origin)
-    return City.from_mesh(cc.source, origin)
-
-
 # --------------------------------------------------------------------------- TOML output
 def _toml_value(value: Any) -> str:
-    import tomli_w
-
     if isinstance(value, list):  # inline arrays read better than tomli_w's multi-line ones
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()

@@ -29,18 +29,19 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hapsplan import geodesy
+from hapsplan import geodesy, receivers
+from hapsplan.build import scenario_parts
+from hapsplan.config import RunConfig, load_config
 from hapsplan.crlb import crlb_3d_from_sums, fisher_sums
 from hapsplan.errors import PAPER_TABLE_I, LinkErrorModels
-from hapsplan.visibility import _split_over_threads
+from hapsplan.visibility import split_over_threads
 
 if TYPE_CHECKING:
     from hapsplan.city import City
-    from hapsplan.config import RunConfig
-    from hapsplan.orbits import SatelliteSet
+    from hapsplan.orbits import Constellation, SatelliteSet
     from hapsplan.region import HapsRegion
 
-__all__ = ["Scenario", "TimeAggregate"]
+__all__ = ["EvaluationResult", "Scenario", "TimeAggregate"]
 
 TimeAggregate = Literal["mean", "max", "p95"]
 
@@ -66,6 +67,100 @@ def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
     """
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     return np.sqrt((x * x + y * y) + z * z)
+
+
+def _utc_text(epoch: datetime) -> str:
+    return epoch.isoformat().replace("+00:00", "Z")
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """What ``hapsplan evaluate`` reports of a scenario, satellite-only and with given HAPS.
+
+    :meth:`to_dict` is the ``hapsplan evaluate --json`` object, key for key.
+
+    Attributes
+    ----------
+    epochs_utc : tuple of str
+        The epochs, ISO 8601 in UTC with a ``Z``; the first is ``epoch_utc`` of the JSON.
+    city, orbits : str or None
+        Where the city model and the orbits came from.
+    constellation : list of str or None
+        The GNSS systems used.
+    region_center_lla : (3,) list of float
+        The region centre ``p_c``: latitude [deg], longitude [deg], height [m].
+    roi_lla : list of [lat, lon] or None
+        The region of interest [deg].
+    roi_area_m2 : float or None
+        Area of the region of interest [m^2] (shown by the CLI; not part of the JSON).
+    receivers : int
+        Number of receivers.
+    receivers_source : str or None
+        How the receivers were made (sampled with a seed, or a CSV file).
+    elevation_mask_deg : float
+        The elevation mask [deg].
+    los_share : float
+        Share of receiver-satellite links above the mask that are line of sight.
+    satellite_links : int
+        Receiver-satellite links above the mask, over all epochs.
+    satellite_only_mean_crlb_m : float
+        Mean 3D CRLB over receivers with satellites only [m] (``inf`` if any is unobservable).
+    satellite_only_unobservable_receivers : int
+        Receivers whose satellite-only CRLB is infinite.
+    satellites : list of dict
+        Satellites above the mask from the region centre
+        (:meth:`Scenario.region_center_satellites`).
+    haps : list of dict or None
+        The evaluated HAPS (``lat_deg``, ``lon_deg``, ``alt_m``), or ``None`` for none given.
+    with_haps_mean_crlb_m : float or None
+        Mean 3D CRLB over receivers with satellites and those HAPS [m].
+    with_haps_unobservable_receivers : int or None
+        Receivers whose CRLB with the HAPS is still infinite.
+    """
+
+    epochs_utc: tuple[str, ...]
+    city: str | None
+    orbits: str | None
+    constellation: list[str] | None
+    region_center_lla: list[float]
+    roi_lla: list[list[float]] | None
+    roi_area_m2: float | None
+    receivers: int
+    receivers_source: str | None
+    elevation_mask_deg: float
+    los_share: float
+    satellite_links: int
+    satellite_only_mean_crlb_m: float
+    satellite_only_unobservable_receivers: int
+    satellites: list[dict[str, Any]]
+    haps: list[dict[str, float]] | None = None
+    with_haps_mean_crlb_m: float | None = None
+    with_haps_unobservable_receivers: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``hapsplan evaluate --json`` object (the HAPS keys only when HAPS were given)."""
+        out = {
+            "epoch_utc": self.epochs_utc[0],
+            "epochs_utc": list(self.epochs_utc),
+            "city": self.city,
+            "orbits": self.orbits,
+            "constellation": self.constellation,
+            "region_center_lla": self.region_center_lla,
+            "roi_lla": self.roi_lla,
+            "receivers": self.receivers,
+            "receivers_source": self.receivers_source,
+            "elevation_mask_deg": self.elevation_mask_deg,
+            "los_share": self.los_share,
+            "satellite_links": self.satellite_links,
+            "satellite_only_mean_crlb_m": self.satellite_only_mean_crlb_m,
+            "satellite_only_unobservable_receivers": self.satellite_only_unobservable_receivers,
+            "satellites": self.satellites,
+        }
+        if self.haps is not None:
+            out["haps"] = self.haps
+            out["with_haps_mean_crlb_m"] = self.with_haps_mean_crlb_m
+            out["with_haps_unobservable_receivers"] = self.with_haps_unobservable_receivers
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,23 +224,41 @@ class Scenario:
         **overrides
             Nested configuration overrides, e.g. ``receivers={"count": 50}``.
         """
-        from hapsplan.config import RunConfig
-
         return cls.from_config(RunConfig.model_validate(overrides))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
         """Build a scenario from a hapsplan TOML configuration file."""
-        from hapsplan.config import load_config
-
         return cls.from_config(load_config(path))
 
     @classmethod
-    def from_config(cls, config: RunConfig) -> Scenario:
-        """Build a scenario from a validated :class:`hapsplan.config.RunConfig`."""
-        from hapsplan.config import build_scenario
+    def from_config(
+        cls,
+        config: RunConfig,
+        *,
+        city: City | None = None,
+        constellation: Constellation | None = None,
+    ) -> Scenario:
+        """Build a scenario from a validated :class:`hapsplan.config.RunConfig`.
 
-        return build_scenario(config)
+        Parameters
+        ----------
+        config : RunConfig
+            The validated configuration.
+        city : City, optional
+            The city ``config.city`` names, already loaded
+            (:func:`hapsplan.build.load_city`); a sweep worker passes the one it keeps.
+        constellation : Constellation, optional
+            The orbits ``config.orbits`` names, already loaded
+            (:func:`hapsplan.build.load_orbits`).
+
+        Returns
+        -------
+        Scenario
+            The same scenario, bit for bit, whether or not ``city`` and ``constellation``
+            are given.
+        """
+        return cls(**scenario_parts(config, city=city, constellation=constellation))
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -332,7 +445,7 @@ class Scenario:
                 sl = slice(k * n_cand // n_chunks, (k + 1) * n_cand // n_chunks)
                 out[:, sl] = self._crlb_chunk(haps[sl], None if act is None else act[sl])
 
-        _split_over_threads(n_chunks, threads, work, n_chunks=n_chunks)
+        split_over_threads(n_chunks, threads, work, n_chunks=n_chunks)
         return out
 
     def _crlb_chunk(
@@ -446,3 +559,54 @@ class Scenario:
             if el >= self.elevation_mask_deg
         ]
         return sorted(rows, key=lambda r: -r["el_deg"])
+
+    def evaluate(self, haps_lla: ArrayLike | None = None) -> EvaluationResult:
+        """The scenario's summary, satellite-only and, with ``haps_lla``, with those HAPS.
+
+        Parameters
+        ----------
+        haps_lla : (K, 3) float, optional
+            HAPS latitude [deg], longitude [deg], altitude [m]; ``None`` for no HAPS.
+
+        Returns
+        -------
+        EvaluationResult
+            Its :meth:`~EvaluationResult.to_dict` is the ``hapsplan evaluate --json`` object.
+        """
+        sat_only = self.satellite_only_crlb_m
+        roi_lla = self.provenance.get("roi_lla")
+        roi_area_m2 = (
+            float(receivers.roi_polygon_enu(roi_lla, self.city.origin_lla).area)
+            if roi_lla
+            else None
+        )
+        haps = with_haps_mean = with_haps_unobservable = None
+        if haps_lla is not None:
+            lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
+            with_haps = self.crlb_m(lla)
+            haps = [
+                {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
+                for lat, lon, alt in lla
+            ]
+            with_haps_mean = float(np.mean(with_haps))
+            with_haps_unobservable = int(np.count_nonzero(~np.isfinite(with_haps)))
+        return EvaluationResult(
+            epochs_utc=tuple(_utc_text(e) for e in self.epochs_utc),
+            city=self.provenance.get("city"),
+            orbits=self.provenance.get("orbits"),
+            constellation=self.provenance.get("systems"),
+            region_center_lla=[float(v) for v in self.region.center_lla],
+            roi_lla=roi_lla,
+            roi_area_m2=roi_area_m2,
+            receivers=self.n_receivers,
+            receivers_source=self.provenance.get("receivers"),
+            elevation_mask_deg=self.elevation_mask_deg,
+            los_share=self.satellite_los_share(),
+            satellite_links=int(sum(lk["visible"].sum() for lk in self.satellite_links)),
+            satellite_only_mean_crlb_m=float(np.mean(sat_only)),
+            satellite_only_unobservable_receivers=int(np.count_nonzero(~np.isfinite(sat_only))),
+            satellites=self.region_center_satellites(),
+            haps=haps,
+            with_haps_mean_crlb_m=with_haps_mean,
+            with_haps_unobservable_receivers=with_haps_unobservable,
+        )

@@ -1,0 +1,225 @@
+"""From a validated configuration to the parts of a scenario.
+
+:mod:`hapsplan.config` is the schema alone (what a TOML file may say); this module turns
+a :class:`~hapsplan.config.RunConfig` into physics objects: the city, the constellation at
+its epochs, the region of interest, the receivers, the HAPS region and the error models.
+:func:`scenario_parts` returns them as the keyword arguments of
+:class:`hapsplan.scenario.Scenario`, which assembles them in
+:meth:`~hapsplan.scenario.Scenario.from_config`. This module imports only the schema and
+the physics modules, so the data-model layer has no cycle (``docs/design.md``, "Layers").
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan import orbits, receivers
+from hapsplan.city import City
+from hapsplan.config import (
+    CityConfig,
+    ConfigError,
+    ErrorModelConfig,
+    HapsConfig,
+    LinkModelsConfig,
+    OrbitsConfig,
+    ReceiversConfig,
+    RunConfig,
+)
+from hapsplan.errors import Gaussian, GaussianMixture, LinkErrorModels
+from hapsplan.region import HapsRegion
+
+__all__ = [
+    "error_model",
+    "haps_region",
+    "link_error_models",
+    "load_city",
+    "load_orbits",
+    "region_of_interest_lla",
+    "scenario_parts",
+    "street_receivers",
+]
+
+
+def load_city(cc: CityConfig) -> City:
+    """Load the :class:`hapsplan.city.City` a ``[city]`` section names.
+
+    Parameters
+    ----------
+    cc : CityConfig
+        The ``[city]`` section; no ``source`` means the embedded Wall Street model.
+
+    Returns
+    -------
+    City
+
+    Raises
+    ------
+    ConfigError
+        For a mesh or Mitsuba scene without ``origin_lla``.
+    """
+    if cc.source is None:
+        return City.wall_street()
+    fmt = cc.format
+    if fmt == "auto":
+        suffix = cc.source.suffix.lower()
+        fmt = {
+            ".geojson": "geojson",
+            ".json": "geojson",
+            ".osm": "osm",
+            ".xml": "mitsuba",
+        }.get(suffix, "mesh")
+    origin = None if cc.origin_lla is None else list(cc.origin_lla)
+    if fmt == "geojson":
+        return City.from_geojson(
+            cc.source,
+            origin,
+            height_property=cc.height_property,
+            ground_property=cc.ground_property,
+            units=cc.height_units,
+        )
+    if fmt == "osm":
+        return City.from_osm(cc.source, origin, metres_per_level=cc.metres_per_level)
+    if origin is None:
+        raise ConfigError(f"city.origin_lla is required for the {fmt} city {cc.source}.")
+    if fmt == "mitsuba":
+        return City.from_mitsuba(cc.source, origin)
+    return City.from_mesh(cc.source, origin)
+
+
+def load_orbits(oc: OrbitsConfig) -> orbits.Constellation:
+    """Load the constellation an ``[orbits]`` section names (not yet at any epoch)."""
+    if oc.source == "tle" and oc.path is None:
+        return orbits.default_constellation()
+    return orbits.load_constellation(oc.source, oc.path, systems=oc.systems)
+
+
+def error_model(ec: ErrorModelConfig) -> Gaussian | GaussianMixture:
+    """The :mod:`hapsplan.errors` model of one ``[errors.*.los]`` or ``.nlos`` section."""
+    if ec.kind == "gaussian":
+        return Gaussian(ec.sigma_m)
+    return GaussianMixture(tuple(ec.means_m), tuple(ec.sigmas_m), tuple(ec.weights))
+
+
+def link_error_models(lc: LinkModelsConfig) -> LinkErrorModels:
+    """The LOS and NLOS error models of one source type (satellites or HAPS)."""
+    return LinkErrorModels(error_model(lc.los), error_model(lc.nlos))
+
+
+def region_of_interest_lla(cc: CityConfig, city: City) -> NDArray[np.float64]:
+    """The ROI vertices (lat [deg], lon [deg]), (V, 2), a ``[city]`` section gives.
+
+    ``roi_lla`` when set; else the Wall Street corridor for the embedded model, else the
+    model's interior less ``margin_m`` (:func:`hapsplan.receivers.interior_roi_lla`).
+    """
+    if cc.roi_lla is not None:
+        return np.asarray(cc.roi_lla, dtype=float)
+    if cc.source is None:
+        return np.asarray(receivers.WALL_STREET_ROI_LLA, dtype=float)
+    return receivers.interior_roi_lla(city, cc.margin_m)
+
+
+def street_receivers(
+    rc: ReceiversConfig, city: City, roi_enu, margin_m: float
+) -> tuple[NDArray[np.float64], str]:
+    """The receivers a ``[receivers]`` section asks for, in the city frame.
+
+    Parameters
+    ----------
+    rc : ReceiversConfig
+        The ``[receivers]`` section (a CSV file, or street sampling with its seed).
+    city : City
+        The city the receivers stand in.
+    roi_enu : shapely.Polygon
+        The region of interest in the city frame [m].
+    margin_m : float
+        Least distance from the ROI to the model's edge [m].
+
+    Returns
+    -------
+    receivers_enu_m : (N, 3) float
+        Antenna positions in the city ENU frame [m].
+    source : str
+        Where they came from, for the provenance.
+    """
+    if rc.csv is not None:
+        return receivers.load_receivers_csv(rc.csv, city.origin_lla), f"csv:{rc.csv}"
+    rx_enu = receivers.sample_street_receivers(
+        city,
+        rc.count,
+        roi_enu,
+        clearance_m=rc.clearance_m,
+        height_m=rc.height_m,
+        margin_m=margin_m,
+        seed=rc.seed,
+    )
+    return rx_enu, f"sampled: {rc.count} street points, seed {rc.seed}"
+
+
+def haps_region(hc: HapsConfig, center_lla: ArrayLike) -> HapsRegion:
+    """The feasible HAPS region (paper Section II) of a ``[haps]`` section about ``p_c``."""
+    return HapsRegion(
+        center_lla=np.asarray(center_lla, dtype=float),
+        alt_min_m=hc.alt_min_m,
+        alt_max_m=hc.alt_max_m,
+        min_elevation_deg=hc.min_elevation_deg,
+    )
+
+
+def scenario_parts(
+    config: RunConfig,
+    *,
+    city: City | None = None,
+    constellation: orbits.Constellation | None = None,
+) -> dict[str, Any]:
+    """The keyword arguments of :class:`hapsplan.scenario.Scenario` a configuration describes.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The validated configuration.
+    city : City, optional
+        The city ``config.city`` names, already loaded (:func:`load_city`); a sweep worker
+        passes the one it keeps, so its mesh and Embree scene are built once per worker.
+    constellation : Constellation, optional
+        The orbits ``config.orbits`` names, already loaded (:func:`load_orbits`).
+
+    Returns
+    -------
+    dict
+        ``city``, ``receivers_enu_m``, ``satellites``, ``region``, ``satellite_errors``,
+        ``haps_errors``, ``elevation_mask_deg``, ``time_aggregate`` and ``provenance``.
+    """
+    cc = config.city
+    city = load_city(cc) if city is None else city
+    roi_lla = region_of_interest_lla(cc, city)
+    roi_enu = receivers.roi_polygon_enu(roi_lla, city.origin_lla)
+    center_lla = receivers.region_center_lla(roi_lla, city.origin_lla)
+    rx_enu, rx_source = street_receivers(config.receivers, city, roi_enu, cc.margin_m)
+
+    oc = config.orbits
+    constellation = load_orbits(oc) if constellation is None else constellation
+    epochs = oc.resolved_epochs_utc(orbits.DEFAULT_EPOCH_UTC)
+    sat_sets = tuple(s.select(oc.systems) for s in constellation.at_many(epochs))
+
+    ec = config.errors
+    return {
+        "city": city,
+        "receivers_enu_m": rx_enu,
+        "satellites": sat_sets,
+        "region": haps_region(config.haps, center_lla),
+        "satellite_errors": link_error_models(ec.satellite),
+        "haps_errors": link_error_models(ec.haps),
+        "elevation_mask_deg": oc.elevation_mask_deg,
+        "time_aggregate": oc.time_aggregate,
+        "provenance": {
+            "city": city.source,
+            "receivers": rx_source,
+            "orbits": constellation.source,
+            "systems": list(oc.systems),
+            "epochs_utc": [e.isoformat() for e in epochs],
+            "roi_lla": roi_lla.tolist(),
+        },
+    }
