@@ -194,7 +194,7 @@ def test_a_failing_run_is_retried_once_then_recorded_and_the_sweep_goes_on(tmp_p
 
 def test_the_command_exit_status_tells_of_failures(tmp_path, capsys):
     path = write(tmp_path, FAILING)
-    rc = sweep.sweep_command(path, workers=0, out=tmp_path / "out")
+    rc = cli.main(["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert rc == 1
     assert "failed after 2 attempts: ValueError: epoch 2100-01-01" in err
@@ -203,6 +203,28 @@ def test_the_command_exit_status_tells_of_failures(tmp_path, capsys):
     rc = cli.main(["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "out")])
     assert rc == 2
     assert "already holds a sweep; continue it with --resume" in capsys.readouterr().err
+
+
+def test_the_library_returns_the_rows_and_the_cli_owns_the_exit_status(tmp_path, capsys):
+    path = write(tmp_path, FAILING)
+    rows = sweep.execute_sweep(path, workers=0, out=tmp_path / "out", log=io.StringIO())
+    assert sorted(r["status"] for r in rows.values()) == ["done", "failed"]
+    assert capsys.readouterr() == ("", "")  # the library prints nothing of its own
+
+
+def test_an_interrupted_sweep_tells_how_to_continue(tmp_path, capsys, monkeypatch):
+    path = write(tmp_path, FOUR)
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep, "run_sweep", ctrl_c)
+    out = tmp_path / "out"
+    rc = cli.main(["sweep", str(path), "--workers", "0", "--out", str(out)])
+    assert rc == 130
+    assert capsys.readouterr().err == (
+        f"hapsplan: sweep interrupted; continue with 'hapsplan sweep --resume {path} --out {out}'\n"
+    )
 
 
 def test_resume_skips_complete_runs_and_continues_unfinished_ones(tmp_path, capsys):
@@ -249,15 +271,17 @@ def test_resume_skips_complete_runs_and_continues_unfinished_ones(tmp_path, caps
 
 def test_the_command_on_a_local_cluster_and_on_an_existing_scheduler(tmp_path, client, capsys):
     path = write(tmp_path, FOUR)
-    assert sweep.sweep_command(path, workers=2, out=tmp_path / "local") == 0
+    rows = sweep.execute_sweep(path, workers=2, out=tmp_path / "local")
+    assert [r["status"] for r in rows.values()] == ["done"] * 4
     err = capsys.readouterr().err
     assert "(2 workers)" in err and "sweep: 4 of 4 runs complete" in err
     address = client.scheduler.address
-    assert sweep.sweep_command(path, scheduler=address, out=tmp_path / "remote") == 0
+    rows = sweep.execute_sweep(path, scheduler=address, out=tmp_path / "remote")
+    assert [r["status"] for r in rows.values()] == ["done"] * 4
     assert f"in {address} (2 workers)" in capsys.readouterr().err
     for a, b in zip(rows_of(tmp_path / "local"), rows_of(tmp_path / "remote"), strict=True):
         assert {k: v for k, v in a.items() if k != "wall_s"} == {
             k: v for k, v in b.items() if k != "wall_s"
         }
     with pytest.raises(ValueError, match="drop it with --scheduler"):
-        sweep.sweep_command(path, scheduler=address, workers=2, out=tmp_path / "x")
+        sweep.execute_sweep(path, scheduler=address, workers=2, out=tmp_path / "x")

@@ -48,18 +48,18 @@ does the same.
 Shared inputs are loaded once per worker process, not once per run: the city (its mesh and
 Embree scene) and the orbit file are kept in module-level caches of the worker, keyed by
 their configuration and the file's size and modification time, and each run's scenario is
-built around them (:func:`hapsplan.config.build_scenario` with ``city=`` and
+built around them (:meth:`hapsplan.scenario.Scenario.from_config` with ``city=`` and
 ``constellation=``); the result is the same scenario a fresh load gives.
 
 Failures and resuming
 ---------------------
 A run that raises is retried once (Dask ``retries=1``); if it fails again its row in
 ``sweep.csv`` has status ``failed`` and the error message (the traceback goes to
-``runs/<id>/error.txt``), and the sweep goes on. The command's exit status is 0 when every
-run completed, 1 when some failed, 130 on Ctrl-C. ``hapsplan sweep --resume`` skips runs whose
-folder holds a complete ``summary.json`` and runs the others; a run interrupted mid-way
-continues from its checkpoint (``hapsplan run --resume``) to the result an uninterrupted run
-gives.
+``runs/<id>/error.txt``), and the sweep goes on. The command's exit status (set by
+:mod:`hapsplan.cli`) is 0 when every run completed, 1 when some failed, 130 on Ctrl-C.
+``hapsplan sweep --resume`` skips runs whose folder holds a complete ``summary.json`` and
+runs the others; a run interrupted mid-way continues from its checkpoint (``hapsplan run
+--resume``) to the result an uninterrupted run gives.
 """
 
 from __future__ import annotations
@@ -85,26 +85,24 @@ from datetime import date, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+from hapsplan.build import load_city, load_orbits
 from hapsplan.config import (
     CityConfig,
     ConfigError,
     OrbitsConfig,
     RunConfig,
-    build_scenario,
-    load_city,
     load_config,
-    load_orbits,
     parse_config,
     read_toml,
 )
 from hapsplan.runner import CHECKPOINT, SUMMARY, RunInterrupted, atomic_write_text, run_experiment
+from hapsplan.scenario import Scenario
 
 if TYPE_CHECKING:
     from distributed import Client
     from matplotlib.figure import Figure
 
     from hapsplan.city import City
-    from hapsplan.scenario import Scenario
 
 __all__ = [
     "SweepRun",
@@ -113,7 +111,7 @@ __all__ = [
     "run_id",
     "run_one",
     "run_sweep",
-    "sweep_command",
+    "execute_sweep",
     "write_sweep_csv",
     "fig_min_count_vs_threshold",
     "worker_cache_info",
@@ -423,7 +421,7 @@ def _shared_scenario(config: RunConfig) -> Scenario:
     if _in_dask_worker():
         city.engine.n_threads = 1
     orbits = _cached_orbits(oc.model_dump_json(include=_ORBITS_LOAD_FIELDS), _file_token(oc.path))
-    return build_scenario(config, city=city, constellation=orbits)
+    return Scenario.from_config(config, city=city, constellation=orbits)
 
 
 def worker_cache_info() -> dict[str, dict[str, int]]:
@@ -880,7 +878,7 @@ def write_summary_figure(sweep: Sweep, rows: Mapping[str, Mapping[str, Any]]) ->
 
 
 # =========================================================================== command
-def sweep_command(
+def execute_sweep(
     sweep_file: str | Path,
     *,
     scheduler: str | None = None,
@@ -889,8 +887,8 @@ def sweep_command(
     resume: bool = False,
     log: TextIO | None = None,
     cluster_factory: Callable[..., Any] | None = None,
-) -> int:
-    """``hapsplan sweep``: expand, validate and run a sweep file.
+) -> dict[str, dict[str, Any]]:
+    """What ``hapsplan sweep`` does: expand, validate and run a sweep file.
 
     Parameters
     ----------
@@ -907,7 +905,7 @@ def sweep_command(
     resume : bool
         Skip completed runs and continue unfinished ones.
     log : file, optional
-        Progress lines and the interruption message (default: ``sys.stderr``).
+        Where the progress lines go (default: ``sys.stderr``).
     cluster_factory : callable, optional
         Called like :class:`distributed.LocalCluster` (``n_workers``,
         ``threads_per_worker=1``, ``processes=True``, ``silence_logs``) to make the local
@@ -915,8 +913,9 @@ def sweep_command(
 
     Returns
     -------
-    int
-        0 when every run completed, 1 when some failed, 130 when interrupted.
+    dict of run id to dict
+        Each run's ``sweep.csv`` row (:func:`run_sweep`); a row's ``status`` is ``done``
+        or ``failed``.
 
     Raises
     ------
@@ -924,6 +923,9 @@ def sweep_command(
         For a bad sweep file, before anything runs (the CLI prints it, exit status 2).
     ValueError
         For ``--workers`` with ``--scheduler``, or an ``out`` that already holds a sweep.
+    KeyboardInterrupt
+        On Ctrl-C; ``sweep.csv`` then holds every run finished so far, and the same call
+        with ``resume=True`` continues the sweep.
     """
     sweep = load_sweep(sweep_file, out)
     if scheduler is not None and workers is not None:
@@ -939,16 +941,9 @@ def sweep_command(
         raise ValueError(
             f"{sweep.out} already holds a sweep; continue it with --resume or choose another --out"
         )
-    try:
-        if scheduler is None and n_workers == 0:
-            rows = run_sweep(sweep, serial=True, resume=resume, log=log)
-        else:
-            rows = _with_client(sweep, scheduler, n_workers, resume, log, cluster_factory)
-    except KeyboardInterrupt:
-        again = f"hapsplan sweep --resume {sweep_file}" + (f" --out {out}" if out else "")
-        print(f"hapsplan: sweep interrupted; continue with '{again}'", file=log or sys.stderr)
-        return 130
-    return 1 if any(r["status"] == "failed" for r in rows.values()) else 0
+    if scheduler is None and n_workers == 0:
+        return run_sweep(sweep, serial=True, resume=resume, log=log)
+    return _with_client(sweep, scheduler, n_workers, resume, log, cluster_factory)
 
 
 def _with_client(
