@@ -1,4 +1,7 @@
-"""3D CRLB closed form against independent computations (gnss.md §1.3)."""
+"""3D CRLB closed form against independent computations (``docs/theory.md`` §5).
+
+The closed-form DOP geometries and the gnss_lib_py DOP vector are in ``tests/validation/``.
+"""
 
 import numpy as np
 import pytest
@@ -19,18 +22,6 @@ def pdop_by_inverse(u):
     return np.sqrt(np.trace(q[:3, :3]))
 
 
-def test_gnss_lib_py_dop_vector():
-    u = unit(np.array([0, 90, 180, 270, 360.0]), np.array([0, 0, 45, 45, 90.0]))
-    expected_pdop = 0.5 * np.sqrt(77 / 3)
-    assert crlb_3d_m(u, np.ones(5)) == pytest.approx(expected_pdop, rel=1e-12)
-    assert pdop_by_inverse(u) == pytest.approx(expected_pdop, rel=1e-12)
-
-
-def test_octahedron_reaches_the_lower_bound():
-    u = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
-    assert crlb_3d_m(u, np.ones(6)) == pytest.approx(np.sqrt(9 / 6), rel=1e-12)
-
-
 @pytest.mark.parametrize("sigma_m", [7.0, 10.0, 21.1825])
 def test_equal_sigma_all_los_is_sigma_times_pdop(sigma_m):
     rng = np.random.default_rng(3)
@@ -49,13 +40,6 @@ def test_weighted_against_numpy_inverse_batched():
     fim = fisher_matrix(u, psi)
     ref = np.sqrt(np.trace(np.linalg.inv(fim)[..., :3, :3], axis1=-2, axis2=-1))
     np.testing.assert_allclose(crlb_3d_m(u, psi), ref, rtol=1e-9)
-
-
-def test_lower_bound_three_over_sqrt_sum_psi():
-    rng = np.random.default_rng(5)
-    u = unit(rng.uniform(0, 360, (2000, 9)), rng.uniform(10, 90, (2000, 9)))
-    psi = rng.uniform(0.001, 0.03, (2000, 9))
-    assert np.all(crlb_3d_m(u, psi) >= 3 / np.sqrt(psi.sum(-1)) * (1 - 1e-12))
 
 
 def test_sign_of_h_and_rotation_do_not_matter():

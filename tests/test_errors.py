@@ -1,4 +1,7 @@
-"""Fisher information of the pseudorange error models (gnss.md §1.4)."""
+"""Fisher information of the pseudorange error models (``docs/theory.md`` §4).
+
+The values for the paper's Table I are pinned in ``tests/validation/test_paper_table_i.py``.
+"""
 
 import numpy as np
 import pytest
@@ -37,14 +40,6 @@ def test_mixture_matches_adaptive_quadrature(model):
 
     ref, _ = quad(integrand, -np.inf, np.inf, points=None, limit=500)
     assert fisher_information(model) == pytest.approx(ref, rel=1e-9)
-
-
-def test_paper_table_values():
-    # reference values of gnss.md §1.4 (Simpson, quad and Monte Carlo agree)
-    assert fisher_information(SAT_NLOS) == pytest.approx(0.0022286726, rel=1e-7)
-    assert fisher_information(HAPS_NLOS) == pytest.approx(0.0046784549, rel=1e-7)
-    assert PAPER_TABLE_I["satellite"].psi_los_per_m2 == pytest.approx(0.01)
-    assert PAPER_TABLE_I["haps"].psi_los_per_m2 == pytest.approx(1 / 49)
 
 
 def test_mixture_lies_between_the_wrong_readings():

@@ -1,18 +1,13 @@
-"""Geodesy against textbook vectors (gnss.md §1) and pyproj."""
+"""Geodesy unit tests: special points, round trips, HAPS look angles and shapes.
+
+The formulas are in ``docs/theory.md`` §1; the checks against pyproj and the gnss_lib_py vectors
+are in ``tests/validation/``.
+"""
 
 import numpy as np
 import pytest
 
 from hapsplan import geodesy
-
-pyproj = pytest.importorskip("pyproj")
-
-
-def test_lla_to_ecef_gnss_lib_py_vector():
-    ecef = geodesy.lla_to_ecef([37.427112, -122.1764146, 16.0])
-    np.testing.assert_allclose(
-        ecef, [-2700628.97971166, -4292443.61165747, 3855152.80233124], atol=1e-6
-    )
 
 
 def test_lla_to_ecef_equator_and_pole():
@@ -25,57 +20,6 @@ def test_wall_street_vector_and_round_trip():
     ecef = geodesy.lla_to_ecef(lla)
     np.testing.assert_allclose(ecef, [1333890.449, -4654588.139, 4137727.831], atol=1e-3)
     np.testing.assert_allclose(geodesy.ecef_to_lla(ecef), lla, atol=1e-9)
-
-
-def test_against_pyproj_random_points():
-    rng = np.random.default_rng(1)
-    lla = np.column_stack(
-        [rng.uniform(-89.9, 89.9, 500), rng.uniform(-180, 180, 500), rng.uniform(-1e3, 2.5e7, 500)]
-    )
-    tr = pyproj.Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True)
-    x, y, z = tr.transform(lla[:, 1], lla[:, 0], lla[:, 2])
-    ecef = geodesy.lla_to_ecef(lla)
-    np.testing.assert_allclose(ecef, np.column_stack([x, y, z]), atol=1e-4)
-    back = geodesy.ecef_to_lla(ecef)
-    np.testing.assert_allclose(back[:, :2], lla[:, :2], atol=1e-10)
-    np.testing.assert_allclose(back[:, 2], lla[:, 2], atol=1e-5)
-
-
-def test_enu_against_pyproj_topocentric():
-    origin = np.array([40.7060, -74.0090, 5.0])
-    rng = np.random.default_rng(2)
-    lla = origin + np.column_stack(
-        [rng.uniform(-1, 1, 50), rng.uniform(-1, 1, 50), rng.uniform(0, 22e3, 50)]
-    )
-    pipeline = (
-        "+proj=pipeline +step +proj=cart +ellps=WGS84 "
-        "+step +proj=topocentric +ellps=WGS84 "
-        f"+lat_0={origin[0]} +lon_0={origin[1]} +h_0={origin[2]}"
-    )
-    tr = pyproj.Transformer.from_pipeline(pipeline)
-    e, n, u = tr.transform(np.radians(lla[:, 1]), np.radians(lla[:, 0]), lla[:, 2], radians=True)
-    enu = geodesy.lla_to_enu(lla, origin)
-    np.testing.assert_allclose(enu, np.column_stack([e, n, u]), atol=1e-4)
-    np.testing.assert_allclose(geodesy.enu_to_lla(enu, origin), lla, atol=1e-8)
-
-
-@pytest.mark.parametrize(
-    ("sat_over_a", "el_deg", "az_deg"),
-    [
-        ((1.25, 0, 0), 90.0, 0.0),
-        ((0.75, 0, 0), -90.0, 0.0),
-        ((1, 1, 0), 0.0, 90.0),
-        ((1, -1, 0), 0.0, 270.0),
-        ((1, 0, 1), 0.0, 0.0),
-        ((1, 0, -1), 0.0, 180.0),
-    ],
-)
-def test_look_angles_gnss_lib_py_vectors(sat_over_a, el_deg, az_deg):
-    a = 6378137.0
-    angles = geodesy.look_angles([[a, 0, 0]], [np.array(sat_over_a) * a])[0, 0]
-    assert angles[1] == pytest.approx(el_deg, abs=1e-9)
-    if abs(el_deg) < 90:
-        assert angles[0] == pytest.approx(az_deg, abs=1e-9)
 
 
 def test_haps_look_angles_vectors():
@@ -92,3 +36,34 @@ def test_shapes_broadcast():
     assert geodesy.lla_to_ecef(lla).shape == (4, 5, 3)
     assert geodesy.ecef_to_lla(geodesy.lla_to_ecef(lla)).shape == (4, 5, 3)
     assert geodesy.look_angles(np.ones((2, 3)) * 7e6, np.ones((7, 3)) * 2e7).shape == (2, 7, 3)
+
+
+def test_enu_rotation_is_proper_and_up_is_the_height_gradient():
+    rng = np.random.default_rng(4)
+    lat = rng.uniform(-89, 89, 20)
+    lon = rng.uniform(-180, 180, 20)
+    rot = geodesy.enu_rotation(lat, lon)
+    np.testing.assert_allclose(
+        rot @ np.swapaxes(rot, -1, -2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-15
+    )
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-15)
+    # A 1 m step along each ENU axis changes the geodetic height by (0, 0, 1) m to first order.
+    p = geodesy.lla_to_ecef(np.column_stack([lat, lon, np.full(20, 500.0)]))
+    for axis, dh_m in ((0, 0.0), (1, 0.0), (2, 1.0)):
+        h = geodesy.ecef_to_lla(p + rot[:, axis, :])[:, 2]
+        np.testing.assert_allclose(h - 500.0, dh_m, atol=1e-6)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ecef_to_lla_on_the_polar_axis(sign):
+    b_m = 6_356_752.314245179  # WGS-84 semi-minor axis a (1 - f)
+    lla = geodesy.ecef_to_lla([0.0, 0.0, sign * (b_m + 1234.5)])
+    assert lla[0] == pytest.approx(sign * 90.0, abs=1e-12)
+    assert lla[2] == pytest.approx(1234.5, abs=1e-6)
+
+
+def test_zenith_azimuth_is_zero():
+    az, el, rng_m = geodesy.enu_look_angles([[0.0, 0.0, 2.0e7], [1e-7, 0.0, 2.0e7]]).T
+    np.testing.assert_array_equal(az, [0.0, 0.0])
+    np.testing.assert_allclose(el, 90.0, atol=1e-9)
+    np.testing.assert_allclose(rng_m, 2.0e7)

@@ -1,7 +1,7 @@
 """HAPS feasible region: membership, sampling, operator box and the exact projection.
 
-References: algorithm.md Sec. 2.6 (projection), gnss.md "useful magnitudes" (edge distances),
-paper Sec. II (10 deg elevation from p_c, 18-22 km altitude).
+References: ``docs/theory.md`` §7 (the set, the edge distances and the projection), paper
+eqs. (2c)-(2d) and Sec. III-D (10 deg elevation from p_c, 18-22 km altitude, projection).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def test_contains_uses_true_altitude_not_enu_up(region):
     assert region.contains(above).all()
     assert not region.contains(np.array([0.0, 0.0, 17_990.0])).item()
     assert not region.contains(np.array([0.0, 0.0, 22_010.0])).item()
-    # At the cone edge the ENU up coordinate is ~0.75 km below the altitude (pitfall P9):
+    # At the cone edge the ENU up coordinate is ~0.75 km below the altitude (theory §7):
     edge = region.edge_point_enu_m(30.0, 18_000.0)
     assert 17_150.0 < edge[2] < 17_350.0
     assert region.contains(edge)
@@ -141,8 +141,8 @@ def _ground_distance_m(region: HapsRegion, enu: np.ndarray) -> np.ndarray:
     ("alt_m", "ground_km", "flat_km"),
     [(18_000.0, 97.6, 102.1), (20_000.0, 107.9, 113.4), (22_000.0, 118.1, 124.8)],
 )
-def test_edge_ground_distance_matches_gnss_md(region, alt_m, ground_km, flat_km):
-    """gnss.md: the 10 deg limit lies 97.6 / 107.9 / 118.1 km away (spherical R = 6371 km).
+def test_edge_ground_distance_matches_spherical_formula(region, alt_m, ground_km, flat_km):
+    """The 10 deg limit lies 97.6 / 107.9 / 118.1 km away on a sphere of R = 6371 km (§7).
 
     The WGS-84 normal radius of curvature at 40.7 N varies with azimuth between 6363 km
     (north-south) and 6388 km (east-west), which moves the edge by a few tens of metres; a

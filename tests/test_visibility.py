@@ -1,4 +1,8 @@
-"""LOS engine tests: analytic scenes, the grazing rule, and Embree vs the exact oracle."""
+"""LOS engine tests: analytic scenes, the grazing rule, and Embree vs the exact oracle.
+
+The rule and its tolerances are in ``docs/theory.md`` §6; both engines are hapsplan's own, so
+this is a unit test (the oracle is float64 code independent of Embree, not an outside reference).
+"""
 
 from __future__ import annotations
 
