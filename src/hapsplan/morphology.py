@@ -1,0 +1,647 @@
+"""Standard urban morphologies: the ITU-R P.1410 statistical built-up model as seeded cities.
+
+ITU-R P.1410 [1]_ describes a built-up area by three numbers:
+
+* ``alpha``: the ratio of the land area covered by buildings to the total land area [-];
+* ``beta``: the mean number of buildings per unit area [km^-2];
+* ``gamma``: the scale of the Rayleigh distribution of building heights [m], whose density
+  is ``p(h) = h / gamma^2 * exp(-h^2 / (2 gamma^2))`` (mean ``gamma * sqrt(pi / 2)``).
+
+The four standard environments (:data:`ENVIRONMENTS`) are the parameter sets of Al-Hourani
+et al. [2]_, [3]_, who also fitted a sigmoid in the elevation angle to the LOS probability of
+each. This module
+
+* builds a seeded synthetic city of an environment (:func:`itu_p1410_city`): a regular grid of
+  square buildings of width ``W = 1000 sqrt(alpha / beta)`` m on a pitch of
+  ``1000 / sqrt(beta)`` m (streets ``S = 1000 / sqrt(beta) - W`` m wide), Rayleigh(``gamma``)
+  heights, extruded by :meth:`hapsplan.city.City.from_footprints`;
+* samples street receivers in it (:func:`street_receivers`);
+* computes the LOS probability against elevation four ways: ray-traced on the city with the
+  Embree engine (:func:`los_raytraced`), an independent exact 2D computation on the same
+  footprints with shapely (:func:`los_footprints_exact`), the analytic model of ITU-R P.1410
+  (:func:`p1410_los_probability`) and the sigmoid of Al-Hourani et al.
+  (:func:`al_hourani_los_probability`); :func:`los_curves` returns all four as arrays.
+
+Why the ray-traced and the analytic curves differ is explained in ``docs/morphology.md``
+(section "Why the analytic model is optimistic").
+
+References
+----------
+.. [1] ITU-R, "Propagation data and prediction methods required for the design of terrestrial
+       broadband radio access systems operating in a frequency range from 3 to 60 GHz",
+       Recommendation ITU-R P.1410-5, Feb. 2012, Annex 1, Sec. 2.1 (building blockage).
+.. [2] A. Al-Hourani, S. Kandeepan, S. Lardner, "Optimal LAP altitude for maximum coverage",
+       IEEE Wireless Commun. Lett., vol. 3, no. 6, pp. 569-572, Dec. 2014.
+.. [3] A. Al-Hourani, S. Kandeepan, A. Jamalipour, "Modeling air-to-ground path loss for low
+       altitude platforms in urban environments", in Proc. IEEE GLOBECOM, 2014, pp. 2898-2904.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+import shapely
+from numpy.typing import ArrayLike, NDArray
+
+from hapsplan.city import City, CityError, LoadReport
+from hapsplan.receivers import DEFAULT_CLEARANCE_M, DEFAULT_HEIGHT_M, sample_street_receivers
+from hapsplan.visibility import GRAZE_TOLERANCE_M
+
+__all__ = [
+    "BuiltUpEnvironment",
+    "ENVIRONMENTS",
+    "DEFAULT_ORIGIN_LLA",
+    "MIN_BUILDING_HEIGHT_M",
+    "MAX_EXTENT_M",
+    "LosCurves",
+    "environment",
+    "itu_p1410_city",
+    "street_receivers",
+    "stratified_azimuths_deg",
+    "los_raytraced",
+    "los_footprints_exact",
+    "p1410_los_probability",
+    "al_hourani_los_probability",
+    "los_curves",
+]
+
+#: Default frame origin of a synthetic city (lat [deg], lon [deg], h [m]): the Wall Street
+#: region of the shipped model, so that a morphology study changes the buildings and keeps
+#: the sky (the GNSS and HAPS geometry) of the paper's scenario.
+DEFAULT_ORIGIN_LLA: tuple[float, float, float] = (40.7066, -74.0098, 0.0)
+#: Floor on drawn building heights [m]. Rayleigh draws are positive with probability one but a
+#: draw can be arbitrarily small; extrusion needs a positive height. The floor changes a
+#: fraction ``1 - exp(-(1e-3)^2 / (2 gamma^2)) < 1e-8`` of buildings (gamma >= 8 m), all of
+#: them lower than the grazing tolerance and so no occluders at all.
+MIN_BUILDING_HEIGHT_M = 1.0e-3
+#: Largest accepted extent of a synthetic city [m] (a suburban 20 km square has 300,000
+#: buildings).
+MAX_EXTENT_M = 20_000.0
+#: Height above the receiver of the sources used for LOS-against-elevation rays [m]: any
+#: height above the tallest roof gives the same answer.
+_SOURCE_UP_M = 20_000.0
+
+
+@dataclass(frozen=True)
+class BuiltUpEnvironment:
+    """One ITU-R P.1410 built-up environment and its fitted LOS sigmoid.
+
+    Attributes
+    ----------
+    name : str
+        Environment name, e.g. ``"dense-urban"``.
+    alpha : float
+        Built-up land area over total land area [-].
+    beta_per_km2 : float
+        Buildings per square kilometre [km^-2].
+    gamma_m : float
+        Scale of the Rayleigh height distribution [m].
+    sigmoid_a, sigmoid_b : float
+        Al-Hourani et al. [2]_ LOS sigmoid ``1 / (1 + a exp(-b (theta - a)))``, theta in
+        degrees (``a`` [-] doubles as the offset in degrees, as published; ``b`` [1/deg]).
+    """
+
+    name: str
+    alpha: float
+    beta_per_km2: float
+    gamma_m: float
+    sigmoid_a: float
+    sigmoid_b: float
+
+    @property
+    def pitch_m(self) -> float:
+        """Grid pitch ``1000 / sqrt(beta)`` [m]: one building per ``pitch^2``."""
+        return 1000.0 / math.sqrt(self.beta_per_km2)
+
+    @property
+    def building_width_m(self) -> float:
+        """Width ``W = 1000 sqrt(alpha / beta)`` of the square buildings [m]."""
+        return 1000.0 * math.sqrt(self.alpha / self.beta_per_km2)
+
+    @property
+    def street_width_m(self) -> float:
+        """Street width ``S = 1000 / sqrt(beta) - W`` [m]."""
+        return self.pitch_m - self.building_width_m
+
+    @property
+    def mean_height_m(self) -> float:
+        """Mean of the Rayleigh height distribution, ``gamma sqrt(pi / 2)`` [m]."""
+        return self.gamma_m * math.sqrt(math.pi / 2.0)
+
+    @property
+    def crossing_spacing_m(self) -> float:
+        """Mean ground distance between buildings crossed by a ray in P.1410,
+        ``1000 / sqrt(alpha beta)`` [m] (``r sqrt(alpha beta)`` buildings over ``r`` km)."""
+        return 1000.0 / math.sqrt(self.alpha * self.beta_per_km2)
+
+
+#: The standard environments: (alpha, beta, gamma) of ITU-R P.1410 as used by Al-Hourani
+#: et al. [2]_, [3]_, with their fitted sigmoid parameters (a, b) [2]_.
+ENVIRONMENTS: Mapping[str, BuiltUpEnvironment] = MappingProxyType(
+    {
+        e.name: e
+        for e in (
+            BuiltUpEnvironment("suburban", 0.1, 750.0, 8.0, 4.88, 0.43),
+            BuiltUpEnvironment("urban", 0.3, 500.0, 15.0, 9.61, 0.16),
+            BuiltUpEnvironment("dense-urban", 0.5, 300.0, 20.0, 12.08, 0.11),
+            BuiltUpEnvironment("high-rise-urban", 0.5, 300.0, 50.0, 27.23, 0.08),
+        )
+    }
+)
+
+
+def environment(name: str | BuiltUpEnvironment) -> BuiltUpEnvironment:
+    """The :class:`BuiltUpEnvironment` of a name in :data:`ENVIRONMENTS`.
+
+    Parameters
+    ----------
+    name : str or BuiltUpEnvironment
+        ``"suburban"``, ``"urban"``, ``"dense-urban"`` or ``"high-rise-urban"`` (an
+        environment object is returned as it is).
+
+    Returns
+    -------
+    BuiltUpEnvironment
+
+    Raises
+    ------
+    CityError
+        (a ``ValueError``) for any other name, in one sentence listing the valid names.
+    """
+    if isinstance(name, BuiltUpEnvironment):
+        return name
+    env = ENVIRONMENTS.get(name) if isinstance(name, str) else None
+    if env is None:
+        raise CityError(
+            f"unknown ITU-R P.1410 environment {name!r}; choose one of {', '.join(ENVIRONMENTS)}"
+        )
+    return env
+
+
+def _check_extent(extent_m: float, env: BuiltUpEnvironment) -> float:
+    try:
+        extent = float(extent_m)
+    except (TypeError, ValueError):
+        extent = math.nan
+    if not (math.isfinite(extent) and env.pitch_m <= extent <= MAX_EXTENT_M):
+        raise CityError(
+            f"extent_m of an ITU-R P.1410 {env.name} city must be a number from one grid pitch "
+            f"({env.pitch_m:.1f} m) to {MAX_EXTENT_M:g} m, not {extent_m!r}"
+        )
+    return extent
+
+
+def _check_seed(seed: int) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise CityError(
+            f"seed of an ITU-R P.1410 city must be a non-negative integer, not {seed!r}"
+        )
+    return int(seed)
+
+
+def itu_p1410_city(
+    environment_name: str | BuiltUpEnvironment,
+    *,
+    extent_m: float = 1000.0,
+    seed: int = 0,
+    origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
+) -> City:
+    """A seeded synthetic city of an ITU-R P.1410 environment.
+
+    A square of ``n x n`` cells of side ``pitch = 1000 / sqrt(beta)`` m, ``n =
+    round(extent_m / pitch)``, centred on the frame origin; each cell holds one square
+    building of width ``W = 1000 sqrt(alpha / beta)`` m at its centre, so the streets between
+    buildings are ``S = pitch - W`` wide and the model edge is half a street beyond the outer
+    walls. Over the ``n pitch`` square the built-up fraction is ``alpha`` and the density
+    ``beta`` exactly. Heights are independent Rayleigh(``gamma``) draws (not truncated; floored
+    at :data:`MIN_BUILDING_HEIGHT_M`), in row-major order from the south-west cell, from
+    ``numpy.random.default_rng(seed)``.
+
+    Parameters
+    ----------
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+    extent_m : float
+        Side of the square area [m]; the model side is ``n pitch``, within half a pitch of it.
+    seed : int
+        Seed of the height draw (>= 0); the same seed gives the same city.
+    origin_lla : (3,) float
+        Frame origin: latitude [deg], longitude [deg], height [m] (default
+        :data:`DEFAULT_ORIGIN_LLA`).
+
+    Returns
+    -------
+    City
+        A prismatic 2.5D city on flat ground (every base 0 m), ``n^2`` buildings.
+
+    Raises
+    ------
+    CityError
+        Unknown environment, an extent outside one pitch ... :data:`MAX_EXTENT_M`, a negative
+        or non-integer seed, or a bad origin.
+    """
+    env = environment(environment_name)
+    extent = _check_extent(extent_m, env)
+    seed = _check_seed(seed)
+    pitch, width = env.pitch_m, env.building_width_m
+    n = max(1, round(extent / pitch))
+    side = n * pitch
+    lo = -0.5 * side + 0.5 * (pitch - width) + pitch * np.arange(n)
+    x0, y0 = np.meshgrid(lo, lo)  # row-major: rows south to north, west to east in a row
+    x0, y0 = x0.reshape(-1), y0.reshape(-1)
+    footprints = shapely.box(x0, y0, x0 + width, y0 + width)
+    rng = np.random.default_rng(seed)
+    heights = np.maximum(rng.rayleigh(scale=env.gamma_m, size=n * n), MIN_BUILDING_HEIGHT_M)
+    source = f"itu-p1410:{env.name} (seed {seed}, {n}x{n} buildings, {side:.1f} m square)"
+    report = LoadReport(
+        loaded=n * n,
+        notes=(
+            f"alpha={env.alpha:g}, beta={env.beta_per_km2:g}/km^2, gamma={env.gamma_m:g} m; "
+            f"W={width:.2f} m, S={env.street_width_m:.2f} m",
+        ),
+    )
+    return City.from_footprints(
+        list(footprints), heights, origin_lla, source=source, load_report=report
+    )
+
+
+def street_receivers(
+    city: City,
+    n: int,
+    *,
+    roi_half_width_m: float,
+    seed: int = 0,
+    height_m: float = DEFAULT_HEIGHT_M,
+    clearance_m: float = DEFAULT_CLEARANCE_M,
+) -> NDArray[np.float64]:
+    """Seeded street receivers in a square at the centre of a city.
+
+    Parameters
+    ----------
+    city : City
+        City with footprints (e.g. from :func:`itu_p1410_city`).
+    n : int
+        Number of receivers.
+    roi_half_width_m : float
+        Half the side of the square region of interest about the frame origin [m].
+    seed : int
+        Seed of the draw (:func:`hapsplan.receivers.sample_street_receivers`).
+    height_m : float
+        Antenna height above the ground [m] (1.5 m, a handheld).
+    clearance_m : float
+        Minimum distance from any footprint [m].
+
+    Returns
+    -------
+    (n, 3) float
+        Receivers, east/north/up [m], uniform over the street area of the square.
+    """
+    half = float(roi_half_width_m)
+    roi = shapely.box(-half, -half, half, half)
+    return sample_street_receivers(
+        city, n, roi, clearance_m=clearance_m, height_m=height_m, margin_m=0.0, seed=seed
+    )
+
+
+def stratified_azimuths_deg(
+    n_receivers: int, n_azimuths: int, seed: int = 0
+) -> NDArray[np.float64]:
+    """Azimuths uniform on the circle, stratified: ``(k + u_i) 360 / A`` per receiver ``i``.
+
+    A fixed grid of azimuths would give the street-aligned directions (0, 90, 180, 270 deg on
+    a P.1410 grid, along which a street ray never meets a wall) a weight ``4 / A`` instead
+    of zero; a random offset ``u_i`` per receiver keeps the estimate unbiased.
+
+    Parameters
+    ----------
+    n_receivers, n_azimuths : int
+        Receivers ``N`` and azimuths per receiver ``A``.
+    seed : int
+        Seed of the offsets.
+
+    Returns
+    -------
+    (N, A) float
+        Azimuths clockwise from north [deg], in [0, 360).
+    """
+    u = np.random.default_rng(seed).random(n_receivers)
+    return (np.arange(n_azimuths)[None, :] + u[:, None]) * (360.0 / n_azimuths)
+
+
+def _rays(
+    rx_enu_m: ArrayLike, azimuth_deg: ArrayLike, elevation_deg: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Receivers (N, 3), azimuths (N, A) [rad], elevations (E,) [rad], checked."""
+    rx = np.asarray(rx_enu_m, dtype=np.float64).reshape(-1, 3)
+    az = np.asarray(azimuth_deg, dtype=np.float64)
+    az = np.broadcast_to(az if az.ndim == 2 else az.reshape(1, -1), (len(rx), az.shape[-1]))
+    el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
+    if not (np.all(np.isfinite(rx)) and np.all(np.isfinite(az)) and np.all(np.isfinite(el))):
+        raise ValueError("receivers, azimuths and elevations must be finite")
+    if np.any(el <= 0.0) or np.any(el > 90.0):
+        raise ValueError("elevations must lie in (0, 90] deg")
+    return rx, np.radians(az), np.radians(el), el
+
+
+def los_raytraced(
+    city: City, rx_enu_m: ArrayLike, azimuth_deg: ArrayLike, elevation_deg: ArrayLike
+) -> NDArray[np.bool_]:
+    """LOS towards sky directions, ray-traced on the city mesh (:meth:`City.los_pairs`).
+
+    Each ray ends at a source :data:`_SOURCE_UP_M` (20 km) above its receiver, above every
+    roof, so the answer is that of a source at infinity in that direction.
+
+    Parameters
+    ----------
+    city : City
+        City model.
+    rx_enu_m : (N, 3) float
+        Receivers [m].
+    azimuth_deg : (A,) or (N, A) float
+        Azimuths clockwise from north [deg], shared or per receiver.
+    elevation_deg : (E,) float
+        Elevations in (0, 90] [deg].
+
+    Returns
+    -------
+    (N, E, A) bool
+        True = line of sight, with the grazing rule of :mod:`hapsplan.visibility`.
+    """
+    rx, az, el, _ = _rays(rx_enu_m, azimuth_deg, elevation_deg)
+    n, a, e = len(rx), az.shape[1], len(el)
+    ce, se = np.cos(el)[None, :, None], np.sin(el)[None, :, None]
+    u = np.stack(
+        np.broadcast_arrays(np.sin(az)[:, None, :] * ce, np.cos(az)[:, None, :] * ce, se), axis=-1
+    )  # (N, E, A, 3)
+    src = rx[:, None, None, :] + (_SOURCE_UP_M / se)[..., None] * u
+    rr = np.broadcast_to(rx[:, None, None, :], src.shape)
+    return city.los_pairs(rr.reshape(-1, 3), src.reshape(-1, 3)).reshape(n, e, a)
+
+
+def los_footprints_exact(
+    city: City,
+    rx_enu_m: ArrayLike,
+    azimuth_deg: ArrayLike,
+    elevation_deg: ArrayLike,
+    *,
+    tolerance_m: float = GRAZE_TOLERANCE_M,
+) -> NDArray[np.bool_]:
+    """LOS towards sky directions from the 2.5D footprints, in float64, without the mesh.
+
+    An independent reference for :func:`los_raytraced` on flat-ground prismatic cities.
+    The horizontal trace of each ray is a segment from the receiver out to where the ray
+    climbs above the tallest roof; shapely finds the footprints it crosses and the part of
+    the segment inside each. A ray rises monotonically, so it passes through a building
+    exactly when its height at the first point of that part (the point nearest the receiver)
+    is below the roof. Footprints are eroded and roofs lowered by ``tolerance_m`` first, the
+    grazing rule of :mod:`hapsplan.visibility`, so both answer the same question.
+
+    Parameters
+    ----------
+    city : City
+        City with footprints on flat ground (its ``base_m`` is the ground, 0 for P.1410
+        cities), e.g. from :func:`itu_p1410_city`.
+    rx_enu_m : (N, 3) float
+        Receivers [m], outside every footprint.
+    azimuth_deg : (A,) or (N, A) float
+        Azimuths clockwise from north [deg].
+    elevation_deg : (E,) float
+        Elevations in (0, 90] [deg].
+    tolerance_m : float
+        Grazing tolerance [m].
+
+    Returns
+    -------
+    (N, E, A) bool
+        True = line of sight.
+    """
+    rx, az, el, _ = _rays(rx_enu_m, azimuth_deg, elevation_deg)
+    n, a, e = len(rx), az.shape[1], len(el)
+    base = np.asarray(city.base_m, dtype=np.float64)
+    if len(base) and np.ptp(base) > 0.0:
+        raise ValueError("los_footprints_exact needs a city on flat ground (one base height)")
+    ground = float(base[0]) if len(base) else 0.0
+    fps = shapely.buffer(
+        np.asarray(city.footprints_enu_m, dtype=object), -tolerance_m, join_style="mitre"
+    )
+    parts, index = shapely.get_parts(fps, return_index=True)
+    roof = ground + np.asarray(city.heights_m, dtype=np.float64)[index] - tolerance_m
+    keep = (shapely.area(parts) > 0.0) & (roof > rx[:, 2].min())
+    parts, roof = parts[keep], roof[keep]
+    blocked = np.zeros(n * e * a, dtype=bool)
+    if len(parts) == 0:
+        return ~blocked.reshape(n, e, a)
+    tan_el = np.tan(el)
+    # Horizontal reach of each ray before it clears the tallest roof, plus 1 m [m].
+    reach = np.maximum(roof.max() - rx[:, 2], 0.0)[:, None] / tan_el[None, :] + 1.0  # (N, E)
+    dx = np.broadcast_to(np.sin(az)[:, None, :], (n, e, a))
+    dy = np.broadcast_to(np.cos(az)[:, None, :], (n, e, a))
+    x0 = np.broadcast_to(rx[:, None, None, 0], (n, e, a)).reshape(-1)
+    y0 = np.broadcast_to(rx[:, None, None, 1], (n, e, a)).reshape(-1)
+    z0 = np.broadcast_to(rx[:, None, None, 2], (n, e, a)).reshape(-1)
+    t = np.broadcast_to(tan_el[None, :, None], (n, e, a)).reshape(-1)
+    length = np.broadcast_to(reach[:, :, None], (n, e, a)).reshape(-1)
+    x1 = x0 + length * dx.reshape(-1)
+    y1 = y0 + length * dy.reshape(-1)
+    lines = shapely.linestrings(np.stack([np.c_[x0, y0], np.c_[x1, y1]], axis=1))
+    tree = shapely.STRtree(parts)
+    ray, bld = tree.query(lines, predicate="intersects")
+    if len(ray):
+        inside = shapely.intersection(lines[ray], parts[bld])
+        xy, pair = shapely.get_coordinates(inside, return_index=True)
+        d = np.hypot(xy[:, 0] - x0[ray[pair]], xy[:, 1] - y0[ray[pair]])
+        first = np.full(len(ray), np.inf)
+        np.minimum.at(first, pair, d)
+        hit = z0[ray] + first * t[ray] < roof[bld]
+        blocked[ray[hit]] = True
+    return ~blocked.reshape(n, e, a)
+
+
+def p1410_los_probability(
+    elevation_deg: ArrayLike,
+    environment_name: str | BuiltUpEnvironment,
+    *,
+    rx_height_m: float = DEFAULT_HEIGHT_M,
+    tx_height_m: float | None = None,
+) -> NDArray[np.float64]:
+    """Analytic LOS probability of ITU-R P.1410 [1]_ against elevation.
+
+    Over a ground distance ``r`` [km] a ray crosses ``N = floor(r sqrt(alpha beta))``
+    buildings, taken at the distances ``d_i = (i + 1/2) r / N`` from the transmitter,
+    ``i = 0 ... N-1``. The ray's height there is ``h_i = h_tx - d_i (h_tx - h_rx) / r`` and
+    the building is lower than that with the Rayleigh probability
+    ``1 - exp(-h_i^2 / (2 gamma^2))``, so
+
+        ``P_LOS = prod_i [1 - exp(-h_i^2 / (2 gamma^2))]``
+
+    (also Al-Hourani et al. [2]_, eq. (1), with ``m + 1 = N``). For a transmitter at height
+    ``h_tx`` and elevation ``theta``, ``r = (h_tx - h_rx) / tan(theta)``. Without ``h_tx``
+    (a source far above the roofs: GNSS satellites, HAPS at 20 km), ``r -> inf``, the spacing
+    ``r / N -> 1000 / sqrt(alpha beta)`` m and, counting buildings from the receiver,
+
+        ``P_LOS = prod_{k >= 0} [1 - exp(-(h_rx + (k + 1/2) D tan(theta))^2 / (2 gamma^2))]``,
+        ``D = 1000 / sqrt(alpha beta)`` m,
+
+    evaluated until the factors equal 1 in double precision (ray heights above 9 gamma).
+
+    Parameters
+    ----------
+    elevation_deg : (E,) float
+        Elevations in (0, 90] [deg].
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+    rx_height_m : float
+        Receiver height above the ground [m].
+    tx_height_m : float, optional
+        Transmitter height above the ground [m], > ``rx_height_m``; None = far above.
+
+    Returns
+    -------
+    (E,) float
+        LOS probability [-].
+    """
+    env = environment(environment_name)
+    el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(el)) or np.any(el <= 0.0) or np.any(el > 90.0):
+        raise ValueError("elevations must lie in (0, 90] deg")
+    gamma = env.gamma_m
+    tan_el = np.tan(np.radians(el))
+    if tx_height_m is None:
+        spacing = env.crossing_spacing_m
+        n_terms = np.ceil(np.maximum(9.0 * gamma - rx_height_m, 0.0) / (spacing * tan_el)) + 1
+        k = np.arange(int(n_terms.max()))[None, :]
+        h = rx_height_m + (k + 0.5) * spacing * tan_el[:, None]
+    else:
+        if not tx_height_m > rx_height_m:
+            raise ValueError("tx_height_m must be above rx_height_m")
+        r_km = (tx_height_m - rx_height_m) / tan_el / 1000.0
+        n_b = np.floor(r_km * math.sqrt(env.alpha * env.beta_per_km2))
+        i = np.arange(max(int(n_b.max()), 1))[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = (i + 0.5) / n_b[:, None]  # d_i / r
+        h = np.where(i < n_b[:, None], tx_height_m - frac * (tx_height_m - rx_height_m), np.inf)
+    return np.prod(-np.expm1(-(h**2) / (2.0 * gamma**2)), axis=1)
+
+
+def al_hourani_los_probability(
+    elevation_deg: ArrayLike, environment_name: str | BuiltUpEnvironment
+) -> NDArray[np.float64]:
+    """The fitted LOS sigmoid of Al-Hourani et al. [2]_, eq. (3).
+
+    ``P_LOS(theta) = 1 / (1 + a exp(-b (theta - a)))``, theta in degrees, with the (a, b)
+    of :data:`ENVIRONMENTS`.
+
+    Parameters
+    ----------
+    elevation_deg : (E,) float
+        Elevations [deg].
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+
+    Returns
+    -------
+    (E,) float
+        LOS probability [-].
+    """
+    env = environment(environment_name)
+    theta = np.asarray(elevation_deg, dtype=np.float64)
+    a, b = env.sigmoid_a, env.sigmoid_b
+    return 1.0 / (1.0 + a * np.exp(-b * (theta - a)))
+
+
+@dataclass(frozen=True)
+class LosCurves:
+    """LOS probability against elevation of one environment, four ways.
+
+    Attributes
+    ----------
+    environment : str
+        Environment name.
+    elevation_deg : (E,) float
+        Elevations [deg].
+    raytraced : (E,) float
+        Fraction of LOS rays, Embree on the synthetic city (:func:`los_raytraced`).
+    footprints_exact : (E,) float
+        The same from the footprints (:func:`los_footprints_exact`).
+    p1410 : (E,) float
+        ITU-R P.1410 analytic model, source far above the roofs.
+    al_hourani : (E,) float
+        Al-Hourani et al. sigmoid.
+    n_rays_per_elevation : int
+        Rays behind each ray-traced value (receivers x azimuths).
+    rays_disagreeing : int
+        Rays (over all elevations) on which the two ray computations differ.
+    """
+
+    environment: str
+    elevation_deg: NDArray[np.float64]
+    raytraced: NDArray[np.float64]
+    footprints_exact: NDArray[np.float64]
+    p1410: NDArray[np.float64]
+    al_hourani: NDArray[np.float64]
+    n_rays_per_elevation: int
+    rays_disagreeing: int
+
+
+def los_curves(
+    environment_name: str | BuiltUpEnvironment,
+    elevation_deg: ArrayLike,
+    *,
+    extent_m: float = 2000.0,
+    seed: int = 0,
+    n_receivers: int = 200,
+    n_azimuths: int = 72,
+    roi_half_width_m: float = 200.0,
+    rx_height_m: float = DEFAULT_HEIGHT_M,
+    origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
+) -> LosCurves:
+    """Ray-traced, exact-footprint, P.1410 analytic and sigmoid LOS curves of an environment.
+
+    Street receivers are drawn in a central square of half-side ``roi_half_width_m``; each
+    looks at ``n_azimuths`` stratified azimuths (:func:`stratified_azimuths_deg`) at every
+    elevation. The city must reach far enough beyond the square that rays leaving it are
+    above the tallest roofs; with the defaults (2 km square, 200 m region) that holds to
+    15 deg in every environment except for the rare high-rise towers over ~160 m.
+
+    Parameters
+    ----------
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+    elevation_deg : (E,) float
+        Elevations in (0, 90] [deg].
+    extent_m, seed, origin_lla
+        City (:func:`itu_p1410_city`); ``seed`` also seeds receivers and azimuths.
+    n_receivers, n_azimuths : int
+        Receivers and azimuths per receiver.
+    roi_half_width_m : float
+        Half-side of the receiver square [m].
+    rx_height_m : float
+        Receiver antenna height [m].
+
+    Returns
+    -------
+    LosCurves
+    """
+    env = environment(environment_name)
+    el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
+    city = itu_p1410_city(env, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
+    rx = street_receivers(
+        city, n_receivers, roi_half_width_m=roi_half_width_m, seed=seed, height_m=rx_height_m
+    )
+    az = stratified_azimuths_deg(n_receivers, n_azimuths, seed=seed)
+    ray = los_raytraced(city, rx, az, el)
+    exact = los_footprints_exact(city, rx, az, el)
+    return LosCurves(
+        environment=env.name,
+        elevation_deg=el,
+        raytraced=ray.mean(axis=(0, 2)),
+        footprints_exact=exact.mean(axis=(0, 2)),
+        p1410=p1410_los_probability(el, env, rx_height_m=rx_height_m),
+        al_hourani=al_hourani_los_probability(el, env),
+        n_rays_per_elevation=n_receivers * n_azimuths,
+        rays_disagreeing=int(np.count_nonzero(ray != exact)),
+    )
