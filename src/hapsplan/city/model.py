@@ -21,7 +21,7 @@ ground of the model (:mod:`hapsplan.receivers`). Terrain between buildings is no
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -304,7 +304,6 @@ class City:
         footprints, base, height = mesh_footprints(
             scene.vertices_enu_m, scene.faces, scene.ground_face, notes
         )
-        report = scene.load_report
         return cls(
             origin_lla=scene.origin_lla,
             vertices_enu_m=scene.vertices_enu_m,
@@ -313,13 +312,7 @@ class City:
             base_m=base,
             heights_m=height,
             source=scene.source,
-            load_report=LoadReport(
-                loaded=report.loaded,
-                skipped=report.skipped,
-                defaulted_heights=report.defaulted_heights,
-                heights_from_levels=report.heights_from_levels,
-                notes=report.notes + tuple(notes),
-            ),
+            load_report=replace(scene.load_report, notes=scene.load_report.notes + tuple(notes)),
             prismatic=False,
         )
 
