@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hapsplan import cli, runner
+from hapsplan import cli, rundir
 from hapsplan.config import RunConfig, parse_config, to_commented_toml
 from hapsplan.orbits import DEFAULT_EPOCH_UTC
 from hapsplan.runner import CHECKPOINT, HISTORY, SUMMARY, RunInterrupted, run_experiment
@@ -77,16 +77,16 @@ def small_toml(tmp_path_factory) -> Path:
 def reference(tmp_path_factory) -> Path:
     """An uninterrupted run of the small configuration (seed 1)."""
     run_dir = tmp_path_factory.mktemp("reference") / "run"
-    run_experiment(small_config(), run_dir, progress=False)
+    run_experiment(small_config(), run_dir)
     return run_dir
 
 
 # --------------------------------------------------------------------------- determinism
 def test_same_seed_gives_the_same_summary(tmp_path, reference):
-    summary = run_experiment(small_config(), tmp_path / "again", progress=False)
+    summary = run_experiment(small_config(), tmp_path / "again")
     assert comparable(written(summary)) == comparable(read_summary(reference))
     assert (tmp_path / "again" / HISTORY).read_text() == (reference / HISTORY).read_text()
-    other = run_experiment(small_config(optimizer={"seed": 2}), tmp_path / "seed2", progress=False)
+    other = run_experiment(small_config(optimizer={"seed": 2}), tmp_path / "seed2")
     assert comparable(written(other))["best"] != comparable(written(summary))["best"]
 
 
@@ -102,35 +102,6 @@ def test_run_folder_contents_are_readable_and_complete(reference):
     assert len((reference / HISTORY).read_text().splitlines()) == 1 + 7  # header, gens 0-6
 
 
-# --------------------------------------------------------------------------- atomic writes
-def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path, monkeypatch):
-    target = tmp_path / "checkpoint.json"
-    runner.atomic_write_text(target, '{"old": true}')
-
-    def broken_fsync(fd):
-        raise OSError(28, "No space left on device")
-
-    monkeypatch.setattr(runner.os, "fsync", broken_fsync)
-    with pytest.raises(OSError):
-        runner.atomic_write_text(target, '{"new": ' + "1" * 100_000)
-    assert target.read_text() == '{"old": true}'
-    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.json"]
-
-
-def test_atomic_write_interrupted_before_the_rename_keeps_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "summary.json"
-    runner.atomic_write_text(target, "old")
-
-    def interrupted(src, dst):
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(runner.os, "replace", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        runner.atomic_write_text(target, "new")
-    assert target.read_text() == "old"
-    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
-
-
 # --------------------------------------------------------------------------- resume in-process
 def test_interrupt_then_resume_gives_the_uninterrupted_result(tmp_path, reference):
     run_dir = tmp_path / "run"
@@ -140,7 +111,7 @@ def test_interrupt_then_resume_gives_the_uninterrupted_result(tmp_path, referenc
             raise KeyboardInterrupt
 
     with pytest.raises(RunInterrupted) as info:
-        run_experiment(small_config(), run_dir, progress=False, on_generation=ctrl_c)
+        run_experiment(small_config(), run_dir, on_generation=ctrl_c)
     assert info.value.generation == 3
     assert str(info.value) == (
         f"interrupted after generation 3; continue with 'hapsplan run --resume {run_dir}'"
@@ -148,7 +119,7 @@ def test_interrupt_then_resume_gives_the_uninterrupted_result(tmp_path, referenc
     assert checkpoint_generation(run_dir) == 3
     assert not (run_dir / SUMMARY).exists()
 
-    summary = run_experiment(None, run_dir, resume=True, progress=False)
+    summary = run_experiment(None, run_dir, resume=True)
     assert summary["timing_s"]["resumed"] is True
     assert comparable(written(summary)) == comparable(read_summary(reference))
     assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
@@ -161,7 +132,7 @@ def test_checkpoint_keeps_infinite_and_nan_values_exactly(tmp_path):
     # a 50 deg mask leaves receivers unobservable: every objective value is inf; generation
     # 0 has no crossover (sbx_fraction NaN). Both must read back as they were.
     config = small_config(orbits={"elevation_mask_deg": 50.0})
-    run_experiment(config, tmp_path / "whole", progress=False)
+    run_experiment(config, tmp_path / "whole")
     whole = read_summary(tmp_path / "whole")
     assert whole["best"]["mean_crlb_m"] is None  # unbounded, written as null
 
@@ -171,7 +142,7 @@ def test_checkpoint_keeps_infinite_and_nan_values_exactly(tmp_path):
 
     run_dir = tmp_path / "run"
     with pytest.raises(RunInterrupted):
-        run_experiment(config, run_dir, progress=False, on_generation=ctrl_c)
+        run_experiment(config, run_dir, on_generation=ctrl_c)
     state = json.loads((run_dir / CHECKPOINT).read_text())["state"]
     assert np.all(np.isinf(state["f1"]))
     assert np.isnan(state["history"][0]["sbx_fraction"])
@@ -179,7 +150,7 @@ def test_checkpoint_keeps_infinite_and_nan_values_exactly(tmp_path):
 
     # NaN != NaN, so compare the JSON texts (json writes NaN and Infinity as such)
     assert json.dumps(OptimizerState.from_dict(state).to_dict()) == json.dumps(state)
-    run_experiment(None, run_dir, resume=True, progress=False)
+    run_experiment(None, run_dir, resume=True)
     assert comparable(read_summary(run_dir)) == comparable(whole)
     assert (run_dir / HISTORY).read_text() == (tmp_path / "whole" / HISTORY).read_text()
 
@@ -201,14 +172,14 @@ def test_interrupt_during_a_checkpoint_write_resumes_from_the_previous_one(
             raise KeyboardInterrupt
         return real_replace(src, dst)
 
-    monkeypatch.setattr(runner.os, "replace", replace_then_ctrl_c)
+    monkeypatch.setattr(rundir.os, "replace", replace_then_ctrl_c)
     with pytest.raises(RunInterrupted) as info:
-        run_experiment(small_config(), run_dir, progress=False)
-    monkeypatch.setattr(runner.os, "replace", real_replace)
+        run_experiment(small_config(), run_dir)
+    monkeypatch.setattr(rundir.os, "replace", real_replace)
     assert calls["n"] == 1
     assert info.value.generation == 2 == checkpoint_generation(run_dir)
     assert not list(run_dir.glob(".*.tmp"))
-    summary = run_experiment(None, run_dir, resume=True, progress=False)
+    summary = run_experiment(None, run_dir, resume=True)
     assert comparable(written(summary)) == comparable(read_summary(reference))
 
 
@@ -220,12 +191,12 @@ def test_resume_ignores_a_half_written_temporary_file(tmp_path, reference):
             raise KeyboardInterrupt
 
     with pytest.raises(RunInterrupted):
-        run_experiment(small_config(), run_dir, progress=False, on_generation=ctrl_c)
+        run_experiment(small_config(), run_dir, on_generation=ctrl_c)
     # what a process killed in the middle of writing the next checkpoint leaves behind
     good = (run_dir / CHECKPOINT).read_text()
     stale = run_dir / f".{CHECKPOINT}.k1ll3d.tmp"
     stale.write_text(good[: len(good) // 2])
-    summary = run_experiment(None, run_dir, resume=True, progress=False)
+    summary = run_experiment(None, run_dir, resume=True)
     assert not stale.exists()
     assert comparable(written(summary)) == comparable(read_summary(reference))
 
@@ -244,14 +215,13 @@ def test_resume_of_a_run_with_relative_input_paths_from_another_folder(tmp_path,
             raise KeyboardInterrupt
 
     with pytest.raises(RunInterrupted):
-        run_experiment(config, tmp_path / "run", progress=False, on_generation=ctrl_c)
+        run_experiment(config, tmp_path / "run", on_generation=ctrl_c)
     monkeypatch.chdir(tmp_path)
-    summary = run_experiment(None, tmp_path / "run", resume=True, progress=False)
+    summary = run_experiment(None, tmp_path / "run", resume=True)
     assert summary["settings"]["config"]["orbits"]["path"] == str(tmp_path / "inputs" / "gps.txt")
     fresh = run_experiment(
         small_config(orbits={"source": "tle", "path": str(tmp_path / "inputs" / "gps.txt")}),
         tmp_path / "fresh",
-        progress=False,
     )
     assert comparable(written(summary)) == comparable(written(fresh))
 
@@ -266,6 +236,31 @@ def test_run_refuses_a_folder_that_holds_a_run(tmp_path, capsys, reference, smal
         f"hapsplan: {reference} already holds a run; choose another --out or use --resume\n"
     )
     assert {p.name: p.stat().st_mtime_ns for p in reference.iterdir()} == before
+
+
+def test_progress_callback_sees_every_generation_once(tmp_path):
+    seen = []
+    run_experiment(
+        small_config(), tmp_path / "run", progress=lambda rec, total: seen.append((rec, total))
+    )
+    assert [rec.generation for rec, _ in seen] == [1, 2, 3, 4, 5, 6]
+    assert {total for _, total in seen} == {6}
+    history = (tmp_path / "run" / HISTORY).read_text().splitlines()
+    last = history[-1].split(",")
+    assert int(last[2]) == seen[-1][0].best_count
+    assert float(last[3]) == pytest.approx(seen[-1][0].best_f1, abs=5e-7)
+
+
+def test_library_run_prints_nothing_and_the_cli_prints_progress(tmp_path, capsys, small_toml):
+    run_experiment(small_config(), tmp_path / "quiet")
+    assert capsys.readouterr() == ("", "")
+    rc = cli.main(["run", "--config", str(small_toml), "--out", str(tmp_path / "cli")])
+    captured = capsys.readouterr()
+    assert rc == 0
+    lines = captured.err.splitlines()  # stderr is no terminal here: one line per generation
+    assert [line.split(":")[0] for line in lines] == [f"generation {g}/6" for g in range(1, 7)]
+    assert all(line.endswith(" evaluations") and "CRLB=" in line for line in lines)
+    assert str(tmp_path / "cli") in captured.out
 
 
 def test_resume_of_a_folder_without_a_checkpoint_is_bad_input(tmp_path, capsys):
@@ -384,7 +379,6 @@ def test_one_epoch_list_is_the_default_scenario_bit_for_bit(tmp_path, reference)
     summary = run_experiment(
         small_config(orbits={"epochs_utc": [DEFAULT_EPOCH_UTC.isoformat()]}),
         tmp_path / "listed",
-        progress=False,
     )
     a, b = comparable(written(summary)), comparable(read_summary(reference))
     assert a["settings"]["config"]["orbits"]["epochs_utc"] is not None
@@ -403,7 +397,7 @@ def test_multi_epoch_run_reports_each_epoch_and_plots_them(tmp_path, aggregate):
         "time_aggregate": aggregate,
     }
     config = small_config(orbits=orbits, output={"figures": aggregate == "mean"})
-    summary = run_experiment(config, tmp_path / "run", progress=False)
+    summary = run_experiment(config, tmp_path / "run")
     epochs = ["2026-03-09T12:00:00Z", "2026-03-09T16:00:00Z", "2026-03-09T20:00:00Z"]
     assert summary["settings"]["epochs_utc"] == epochs
     assert summary["settings"]["time_aggregate"] == aggregate

@@ -1,60 +1,68 @@
 """The main job: run the paper's experiment and write its results.
 
 ``run_experiment`` builds the scenario of a configuration, runs the modified ASDNSGA-II on
-the scenario's average 3D CRLB and writes, into the run folder:
+the scenario's average 3D CRLB and writes, into the run folder (file names and formats in
+:mod:`hapsplan.rundir`):
 
 * ``config.toml``: the resolved configuration (reruns with ``hapsplan run --config``);
 * ``checkpoint.json``: the optimiser state after the last complete generation (resume);
 * ``history.csv``: one row per generation;
 * ``summary.json``: the result, the per-count statistics and everything needed to rerun it.
 
-Every file is written atomically (a temporary file in the same folder, flushed to disk, then
-renamed over the target), so an interrupted or killed run never leaves a half-written result:
-``checkpoint.json`` always holds the last complete generation, and ``run --resume`` continues
-from it to exactly the result of an uninterrupted run with the same seed. The optimiser state
-is stored by ``json`` as is (floats by ``repr``; ``inf`` and ``nan`` as ``Infinity`` and
-``NaN``), which is what makes the resumed run bit-identical.
+Every file is written atomically, so an interrupted or killed run never leaves a
+half-written result: ``checkpoint.json`` always holds the last complete generation, and
+``run --resume`` continues from it to exactly the result of an uninterrupted run with the
+same seed. The optimiser state is stored by ``json`` as is (floats by ``repr``; ``inf`` and
+``nan`` as ``Infinity`` and ``NaN``), which is what makes the resumed run bit-identical.
+
+Nothing here prints: a caller that wants to watch the run passes a ``progress`` callback.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import os
-import sys
-import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hapsplan import __version__
+from hapsplan import __version__, report
 from hapsplan.config import RunConfig, to_commented_toml
+from hapsplan.rundir import (
+    CHECKPOINT,
+    CONFIG,
+    HISTORY,
+    SUMMARY,
+    atomic_write_text,
+    history_csv_text,
+    json_ready,
+    remove_stale_temporaries,
+    summary_json_text,
+)
+from hapsplan.statistics import receiver_statistics
 
 __all__ = [
-    "atomic_write_bytes",
-    "atomic_write_text",
+    "CHECKPOINT",
+    "CONFIG",
+    "HISTORY",
+    "SUMMARY",
+    "ProgressCallback",
     "optimizer_settings",
     "run_experiment",
     "RunInterrupted",
-    "receiver_statistics",
     "default_run_dir",
 ]
 
-CHECKPOINT = "checkpoint.json"
-SUMMARY = "summary.json"
-HISTORY = "history.csv"
-CONFIG = "config.toml"
 #: Least time between two refreshes of history.csv during a run [s].
 HISTORY_REFRESH_S = 1.0
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-_TMP_SUFFIX = ".tmp"
+
+#: ``progress(record, total_generations)``, called after each generation once its checkpoint
+#: is written, with that generation's :class:`hapsplan.optimize.GenerationRecord` and the
+#: number of generations the run will have.
+ProgressCallback = Callable[[Any, int], None]
 
 
 class RunInterrupted(Exception):
@@ -67,71 +75,6 @@ class RunInterrupted(Exception):
         )
         self.run_dir = run_dir
         self.generation = generation
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically.
-
-    The data go to a temporary file in the same folder, are flushed to disk, and the file
-    is renamed over ``path`` (``os.replace``, atomic on POSIX and Windows); the folder entry
-    is then flushed too where the platform allows. A crash or signal at any point leaves
-    either the old file or the new one, never a mix; on an exception the temporary file is
-    removed (a killed process may leave it behind: ``--resume`` deletes such leftovers).
-    The file gets the permissions of any new file under the umask (``mkstemp`` makes 0600).
-
-    Parameters
-    ----------
-    path : Path
-        Target file; its folder is created if needed.
-    data : bytes
-        Contents.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` as UTF-8 (no newline translation) with :func:`atomic_write_bytes`."""
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Flush a folder's entries (makes a rename durable); a no-op where unsupported."""
-    if os.name != "posix":
-        return
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _remove_stale_temporaries(run_dir: Path) -> None:
-    """Delete the temporary files a killed writer left in a run folder.
-
-    They are named ``.<target>.<random>.tmp`` (here and in :mod:`hapsplan.report`); the
-    targets themselves are never touched.
-    """
-    for tmp in run_dir.glob(f".*.*{_TMP_SUFFIX}"):
-        if tmp.is_file():
-            tmp.unlink(missing_ok=True)
 
 
 def _absolute_paths(config: RunConfig) -> RunConfig:
@@ -183,122 +126,12 @@ def optimizer_settings(config: RunConfig):
     return replace(settings, **changes)
 
 
-def receiver_statistics(crlb_m: np.ndarray) -> dict[str, float]:
-    """Distribution of per-receiver 3D CRLBs [m]: what a planner reads besides the mean."""
-    x = np.asarray(crlb_m, dtype=float)
-    finite = x[np.isfinite(x)]
-    with np.errstate(invalid="ignore", over="ignore"):  # inf (unobservable) spreads as inf/nan
-        return _statistics(x, finite)
-
-
-def _statistics(x: np.ndarray, finite: np.ndarray) -> dict[str, float]:
-    mean = float(np.mean(x))
-    out = {
-        "mean_m": mean,
-        "rms_m": float(np.sqrt(np.mean(x**2))),
-        "std_m": float(np.std(x)),
-        "cv": float(np.std(x) / mean) if np.isfinite(mean) and mean > 0 else float("nan"),
-        "median_m": float(np.median(x)),
-        # linear interpolation, except next to inf, where the conservative sample is taken
-        "p95_m": float(
-            np.percentile(x, 95, method="linear" if finite.size == x.size else "higher")
-        ),
-        "worst_m": float(np.max(x)),
-        "worst_receiver": int(np.argmax(x)),
-        "unobservable_receivers": int(x.size - finite.size),
-    }
-    return out
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_ready(value.tolist())
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return v if np.isfinite(v) else None  # JSON has no inf; null means unobservable
-    return value
-
-
-def _history_csv(history: list, count_max: int) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    counts = list(range(1, count_max + 1))
-    writer.writerow(
-        [
-            "generation",
-            "evaluations",
-            "best_count",
-            "best_mean_crlb_m",
-            "best_feasible",
-            "sbx_fraction",
-        ]
-        + [f"lowest_mean_crlb_m_count_{n}" for n in counts]
-    )
-    for rec in history:
-        row = [
-            rec.generation,
-            rec.evaluations,
-            rec.best_count,
-            f"{rec.best_f1:.6f}",
-            int(bool(rec.best_feasible)),
-            f"{rec.sbx_fraction:.4f}" if rec.sbx_fraction == rec.sbx_fraction else "",
-        ]
-        row += [
-            f"{rec.lowest_f1_by_count[n]:.6f}" if n in rec.lowest_f1_by_count else ""
-            for n in counts
-        ]
-        writer.writerow(row)
-    return buf.getvalue()
-
-
-@dataclass
-class _Progress:
-    total: int
-    enabled: bool
-    start_generation: int = 0
-
-    def __post_init__(self) -> None:
-        self._bar = None
-        if self.enabled and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(
-                total=self.total, initial=self.start_generation, unit="gen", file=sys.stderr
-            )
-
-    def update(self, rec) -> None:
-        if not self.enabled:
-            return
-        text = f"N={rec.best_count} CRLB={rec.best_f1:.2f} m" + (
-            "" if rec.best_feasible else " (infeasible)"
-        )
-        if self._bar is not None:
-            self._bar.set_postfix_str(text, refresh=False)
-            self._bar.update(1)
-        else:
-            print(
-                f"generation {rec.generation}/{self.total}: {text}, {rec.evaluations} evaluations",
-                file=sys.stderr,
-                flush=True,
-            )
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
-
 def run_experiment(
     config: RunConfig,
     run_dir: Path | None = None,
     *,
     resume: bool = False,
-    progress: bool = True,
+    progress: ProgressCallback | None = None,
     overrides: dict[str, Any] | None = None,
     on_generation: Callable[[Any], None] | None = None,
     scenario_factory: Callable[[RunConfig], Any] | None = None,
@@ -314,8 +147,9 @@ def run_experiment(
     resume : bool
         Continue the interrupted run in ``run_dir`` from its checkpoint; the result equals
         the uninterrupted run's.
-    progress : bool
-        Show a progress bar (one line per generation when stderr is not a terminal).
+    progress : callable, optional
+        ``progress(record, total_generations)`` after each generation (see
+        :data:`ProgressCallback`); the command line passes one that draws a progress bar.
     overrides : dict, optional
         Command-line overrides to record in ``summary.json``.
     on_generation : callable, optional
@@ -351,7 +185,7 @@ def run_experiment(
         run_dir = Path(run_dir)
         if not (run_dir / CHECKPOINT).exists():
             raise ValueError(f"{run_dir} has no {CHECKPOINT} to resume from")
-        _remove_stale_temporaries(run_dir)
+        remove_stale_temporaries(run_dir)
         config = load_config(run_dir / CONFIG)
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         overrides = saved.get("overrides", {})
@@ -383,16 +217,15 @@ def run_experiment(
     optimizer = ASDNSGA2(objective, scenario.region, settings, config.optimizer.seed)
     t0 = time.perf_counter()
     state = OptimizerState.from_dict(saved["state"]) if resume else optimizer.initialize()
-    bar = _Progress(settings.generations, progress, start_generation=state.generation)
 
     def checkpoint(st) -> None:
         # The state goes to json as is: floats round-trip exactly and inf/nan become
-        # Infinity/NaN. _json_ready would turn them into null, which does not read back.
+        # Infinity/NaN. json_ready would turn them into null, which does not read back.
         t = time.perf_counter()
         payload = {
             "format": "hapsplan-checkpoint-1",
             "version": __version__,
-            "overrides": _json_ready(overrides or {}),
+            "overrides": json_ready(overrides or {}),
             "elapsed_s": elapsed_before + time.perf_counter() - t_start,
             "state": st.to_dict(),
         }
@@ -405,7 +238,7 @@ def run_experiment(
         spent["checkpoints"] += time.perf_counter() - t
 
     def write_history(st) -> None:
-        atomic_write_text(run_dir / HISTORY, _history_csv(st.history, settings.count_max))
+        atomic_write_text(run_dir / HISTORY, history_csv_text(st.history, settings.count_max))
 
     last_history = [-float("inf")]
 
@@ -415,10 +248,10 @@ def run_experiment(
         while state.generation < settings.generations:
             state = optimizer.step(state)
             checkpoint(state)
-            bar.update(state.history[-1])
+            if progress:
+                progress(state.history[-1], settings.generations)
             if on_generation is not None:
                 on_generation(state)
-        bar.close()
         result = optimizer.finalize(state)
         t_opt = time.perf_counter() - t0
 
@@ -432,16 +265,13 @@ def run_experiment(
             **spent,  # within the optimisation: objective calls, checkpoint files
             "resumed": bool(resume),
         }
-        atomic_write_text(run_dir / HISTORY, _history_csv(result.history, settings.count_max))
-        atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
+        atomic_write_text(run_dir / HISTORY, history_csv_text(result.history, settings.count_max))
+        atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
         if config.output.figures or config.output.report:
-            from hapsplan import report
-
             report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
-        atomic_write_text(run_dir / SUMMARY, json.dumps(_json_ready(summary), indent=2) + "\n")
+        atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
     except KeyboardInterrupt:
-        bar.close()
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
         raise RunInterrupted(run_dir, int(saved["state"]["generation"])) from None

@@ -1,0 +1,312 @@
+"""Figures, the self-contained HTML report and the interactive 3D view of a run.
+
+Everything here reads what a run computed (the scenario, ``summary.json``, ``history.csv``)
+and draws it; nothing is re-optimised. The figure functions take plain data (or the
+scenario) and return a :class:`matplotlib.figure.Figure`, so they can be called from a
+notebook as well as from :func:`write_all`. One module per kind of figure:
+
+==============================  ============================================================
+:mod:`~hapsplan.report.style`   sizes, fonts, colours; ``new_figure``, ``save_figure``
+:mod:`~hapsplan.report.maps`    ``fig_receivers_map`` (paper Fig. 2), ``fig_crlb_maps``,
+                                ``fig_haps_plan``
+:mod:`~.convergence`            ``fig_count_over_generations`` (Fig. 3),
+                                ``fig_crlb_by_count_over_generations`` (Fig. 4),
+                                ``fig_crlb_by_count_final`` (Fig. 5), ``fig_crlb_over_time``
+:mod:`~hapsplan.report.sky`     ``fig_skyplot``, ``sky_mask``
+:mod:`~hapsplan.report.view3d`  ``write_view3d`` (plotly)
+:mod:`~hapsplan.report.html`    ``write_report_html``
+==============================  ============================================================
+
+This module puts them together: :func:`build_figures`, :func:`figure_captions`,
+:func:`write_all` (called at the end of a run) and :func:`regenerate` (``hapsplan report``).
+The run files are read and written through :mod:`hapsplan.rundir`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hapsplan import rundir
+from hapsplan._format import number_text
+from hapsplan.receivers import WALL_STREET_ROI_LLA
+from hapsplan.report.convergence import (
+    fig_count_over_generations,
+    fig_crlb_by_count_final,
+    fig_crlb_by_count_over_generations,
+    fig_crlb_over_time,
+)
+from hapsplan.report.html import write_report_html
+from hapsplan.report.maps import fig_crlb_maps, fig_haps_plan, fig_receivers_map, haps_lla_array
+from hapsplan.report.sky import SKY_GRID, fig_skyplot, sky_mask, worst_receiver
+from hapsplan.report.style import (
+    COLUMN_WIDTH_IN,
+    OKABE_ITO,
+    PAGE_WIDTH_IN,
+    figure_style,
+    new_figure,
+    render_figure,
+    save_figure,
+)
+from hapsplan.report.view3d import write_view3d
+from hapsplan.rundir import FIGURES, History, read_history, summary_float
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from hapsplan.config import RunConfig
+    from hapsplan.scenario import Scenario
+
+__all__ = [
+    "COLUMN_WIDTH_IN",
+    "PAGE_WIDTH_IN",
+    "OKABE_ITO",
+    "FIGURES",
+    "History",
+    "read_history",
+    "SKY_GRID",
+    "build_figures",
+    "figure_captions",
+    "sky_mask",
+    "fig_receivers_map",
+    "fig_count_over_generations",
+    "fig_crlb_by_count_over_generations",
+    "fig_crlb_by_count_final",
+    "fig_crlb_maps",
+    "fig_skyplot",
+    "fig_haps_plan",
+    "fig_crlb_over_time",
+    "new_figure",
+    "render_figure",
+    "save_figure",
+    "figure_style",
+    "write_view3d",
+    "write_report_html",
+    "write_all",
+    "regenerate",
+]
+
+
+def _final_lowest_by_count(summary: Mapping[str, Any], history: History | None) -> dict:
+    """Lowest average CRLB per count in the final generation (summary, else history)."""
+    lowest = summary.get("lowest_mean_crlb_m_by_count")
+    if lowest:
+        return {int(k): v for k, v in lowest.items()}
+    if history is not None:
+        return {n: float(v[-1]) for n, v in history.lowest_by_count.items() if np.isfinite(v[-1])}
+    return {int(k): v.get("mean_m") for k, v in summary.get("by_count", {}).items()}
+
+
+def _roi_of(config: RunConfig | None) -> Any:
+    """The ROI a configuration's scenario was built with (as in ``build_scenario``)."""
+    if config is not None and config.city.roi_lla is not None:
+        return np.asarray(config.city.roi_lla, dtype=float)
+    return np.asarray(WALL_STREET_ROI_LLA, dtype=float)
+
+
+def build_figures(
+    scenario: Scenario,
+    summary: Mapping[str, Any],
+    history: History | None,
+    *,
+    roi_lla: ArrayLike | None = None,
+) -> dict[str, Figure]:
+    """All figures of a run, by file stem (see :data:`FIGURES`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run's scenario.
+    summary : mapping
+        The run summary.
+    history : History or None
+        The per-generation record; without it the two per-generation figures are left out.
+    roi_lla : (V, 2) float, optional
+        Region of interest (lat, lon) [deg].
+
+    Returns
+    -------
+    dict of str to Figure
+    """
+    best = summary.get("best", {})
+    haps = haps_lla_array(best.get("haps"))
+    threshold = summary_float(summary.get("threshold_m"))
+    sat_only = scenario.satellite_only_crlb_m
+    chosen = scenario.crlb_m(haps) if haps.shape[0] else sat_only
+    label = f"With {haps.shape[0]} HAPS"
+    figs: dict[str, Figure] = {"fig_receivers_map": fig_receivers_map(scenario, roi_lla=roi_lla)}
+    if history is not None:
+        figs["fig_count_over_generations"] = fig_count_over_generations(history)
+        figs["fig_crlb_by_count_over_generations"] = fig_crlb_by_count_over_generations(
+            history, threshold
+        )
+    figs["fig_crlb_by_count_final"] = fig_crlb_by_count_final(
+        _final_lowest_by_count(summary, history),
+        summary.get("satellite_only_mean_crlb_m"),
+        threshold,
+        chosen_count=best.get("count"),
+    )
+    figs["fig_crlb_maps"] = fig_crlb_maps(
+        scenario, sat_only, chosen, chosen_label=label, roi_lla=roi_lla
+    )
+    figs["fig_skyplot"] = fig_skyplot(scenario, haps)
+    figs["fig_haps_plan"] = fig_haps_plan(scenario, haps)
+    if summary.get("by_epoch"):
+        figs["fig_crlb_over_time"] = fig_crlb_over_time(
+            summary["by_epoch"], threshold, chosen_label=label
+        )
+    return figs
+
+
+def figure_captions(scenario: Scenario, summary: Mapping[str, Any]) -> dict[str, str]:
+    """Captions for the report, with the numbers each figure shows.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run's scenario.
+    summary : mapping
+        The run summary.
+
+    Returns
+    -------
+    dict of str to str
+        Figure stem -> caption.
+    """
+    best = summary.get("best", {})
+    k = int(best.get("count", 0) or 0)
+    tau = number_text(
+        summary.get("threshold_m"), 2 if summary_float(summary.get("threshold_m")) % 1 else 0, " m"
+    )
+    sat_mean = number_text(summary.get("satellite_only_mean_crlb_m"), 2, " m")
+    sat = scenario.satellite_only_crlb_m
+    j = worst_receiver(sat)
+    epoch = scenario.epochs_utc[0].strftime("%Y-%m-%d %H:%M UTC")
+    region = scenario.region
+    return {
+        "fig_receivers_map": f"{scenario.n_receivers} receivers on the streets of the region of "
+        f"interest (dashed) over the {len(scenario.city.footprints_enu_m)} building footprints "
+        "of the city model, shaded by building height; star: region centre p_c (paper Fig. 2)",
+        "fig_count_over_generations": "Number of HAPS in the best solution per generation "
+        f"(paper Fig. 3); the final best has {k} HAPS",
+        "fig_crlb_by_count_over_generations": "Lowest average 3D CRLB of each HAPS count in "
+        f"each generation; dashed: threshold τ = {tau} (paper Fig. 4)",
+        "fig_crlb_by_count_final": "Lowest average 3D CRLB of each HAPS count in the final "
+        f"generation (dots); solid line: satellites only ({sat_mean}); dashed: τ = {tau}; "
+        "ringed: the chosen configuration (paper Fig. 5)",
+        "fig_crlb_maps": "3D CRLB of every receiver with satellites only (left, mean "
+        f"{sat_mean}) and with the chosen {k} HAPS (right, mean "
+        f"{number_text(best.get('mean_crlb_m'), 2, ' m')}), on one colour scale",
+        "fig_skyplot": f"Sky of receiver {j}, the worst receiver with satellites only "
+        f"({number_text(sat[j], 2, ' m')}), at {epoch}; grey: sky blocked by buildings "
+        "(ray casting "
+        f"on a {360 / SKY_GRID[0]:g}° × {90 / SKY_GRID[1]:g}° grid); circles: satellites, "
+        "triangles: the chosen HAPS; filled: line of "
+        "sight, hollow: not in line of sight",
+        "fig_haps_plan": f"The chosen {k} HAPS in km east/north of p_c, labelled with their "
+        f"altitudes; shaded: where a HAPS sees p_c at ≥ {region.min_elevation_deg:g}° "
+        f"elevation, at {region.alt_min_m / 1000:g} km (dark) and up to "
+        f"{region.alt_max_m / 1000:g} km (light)",
+        "fig_crlb_over_time": f"Average 3D CRLB at each epoch, satellites only and with the "
+        f"chosen {k} HAPS; dashed: τ = {tau}",
+    }
+
+
+def write_all(
+    run_dir: str | Path,
+    *,
+    scenario: Scenario,
+    summary: Mapping[str, Any],
+    config: RunConfig | None = None,
+) -> list[Path]:
+    """Write every figure (PNG 200 dpi and PDF), ``report.html`` and ``view3d.html``.
+
+    Called by :func:`hapsplan.runner.run_experiment` at the end of a run. Every file is
+    written atomically. ``config.output.figures`` and ``config.output.report`` choose the
+    figure files and the two HTML pages respectively.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder; its ``history.csv`` (if present) feeds the per-generation figures.
+    scenario : Scenario
+        The run's scenario.
+    summary : mapping
+        The run summary (in memory or as read from ``summary.json``).
+    config : RunConfig, optional
+        The run configuration (ROI and output switches); default: all outputs, the Wall
+        Street ROI.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    want_figures = config is None or config.output.figures
+    want_report = config is None or config.output.report
+    history_path = run_dir / rundir.HISTORY
+    history = read_history(history_path) if history_path.exists() else None
+    roi = _roi_of(config)
+    written: list[Path] = []
+    pngs: dict[str, bytes] = {}
+    for stem, fig in build_figures(scenario, summary, history, roi_lla=roi).items():
+        if want_figures:
+            png_path, pdf_path, png = save_figure(fig, run_dir / stem)
+            written += [png_path, pdf_path]
+        else:
+            png = render_figure(fig, "png")
+        pngs[stem] = png
+    if want_report:
+        written.append(write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi))
+        written.append(
+            write_report_html(
+                run_dir / rundir.REPORT,
+                summary,
+                pngs,
+                captions=figure_captions(scenario, summary),
+            )
+        )
+    return written
+
+
+def regenerate(run_dir: str | Path) -> list[Path]:
+    """Rebuild the figures and HTML pages of a finished run (``hapsplan report RUN_DIR``).
+
+    The scenario is rebuilt from ``run_dir/config.toml``; ``summary.json`` and
+    ``history.csv`` are read back. Nothing is re-optimised.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run folder written by ``hapsplan run``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Raises
+    ------
+    ValueError
+        When the folder lacks ``summary.json`` or ``config.toml``.
+    """
+    from hapsplan.config import load_config
+    from hapsplan.scenario import Scenario
+
+    run_dir = Path(run_dir)
+    missing = [n for n in (rundir.SUMMARY, rundir.CONFIG) if not (run_dir / n).is_file()]
+    if missing:
+        raise ValueError(
+            f"{run_dir} is not a finished hapsplan run: it has no {' and no '.join(missing)} "
+            "(run 'hapsplan run --out DIR' first)"
+        )
+    summary = rundir.read_summary(run_dir / rundir.SUMMARY)
+    config = load_config(run_dir / rundir.CONFIG)
+    scenario = Scenario.from_config(config)
+    return write_all(run_dir, scenario=scenario, summary=summary, config=config)

@@ -1,0 +1,57 @@
+"""The run outputs: write_all, the history it reads, and regenerate."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from hapsplan import report
+from hapsplan.config import RunConfig
+from hapsplan.runner import run_experiment
+
+
+# ----------------------------------------------------------------------------- run outputs
+def test_write_all_writes_the_expected_files(run):
+    stems = [*report.FIGURES]  # two epochs: fig_crlb_over_time included
+    expected = {f"{s}.{ext}" for s in stems for ext in ("png", "pdf")}
+    expected |= {"report.html", "view3d.html"}
+    assert {p.name for p in run.written} == expected
+    assert all(p.parent == run.dir and p.stat().st_size > 0 for p in run.written)
+    # readable like any file the user creates (temporary files of mkstemp are 0600)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert {stat.S_IMODE(p.stat().st_mode) for p in run.written} == {0o666 & ~umask}
+    assert not list(run.dir.glob(".*.tmp"))
+
+
+def test_history_roundtrip(run):
+    h = run.history
+    assert list(h.generation) == [0, 1, 2, 3]
+    assert set(h.lowest_by_count) == {1, 2, 3}
+    assert np.isnan(h.lowest_by_count[3][0]) and np.isfinite(h.lowest_by_count[3][1])
+    assert h.best_feasible.dtype == bool and not h.best_feasible[0] and h.best_feasible[-1]
+
+
+def test_regenerate_needs_a_run_folder(tmp_path):
+    with pytest.raises(ValueError, match=r"no summary\.json and no config\.toml"):
+        report.regenerate(tmp_path)
+    (tmp_path / "summary.json").write_text("{}", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"is not a finished hapsplan run: it has no config\.toml"):
+        report.regenerate(tmp_path)
+
+
+@pytest.mark.slow
+def test_regenerate_wall_street(tmp_path):
+    """End to end on the embedded Wall Street model: a tiny run, then ``regenerate``."""
+    config = RunConfig.model_validate(
+        {"receivers": {"count": 12}, "optimizer": {"population": 8, "generations": 2}}
+    )
+    summary = run_experiment(config, tmp_path / "run", progress=False)
+    first = {p.name for p in (tmp_path / "run").iterdir()}
+    written = report.regenerate(tmp_path / "run")
+    assert {p.name for p in written} <= first
+    assert "report.html" in first and "view3d.html" in first
+    assert summary["best"]["count"] >= 1
