@@ -257,7 +257,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from hapsplan import baselines
 
     config, _ = _load_run_config(args)
-    return baselines.compare_command(config, seeds=args.seeds, budget=args.budget, out=args.out)
+
+    def progress(msg: str) -> None:
+        print(f"compare: {msg}", file=sys.stderr, flush=True)
+
+    outcome = baselines.compare_command(
+        config, seeds=args.seeds, budget=args.budget, out=args.out, log=progress
+    )
+    sys.stdout.write(outcome.table.format())
+    names = " and ".join(outcome.paths)
+    print(f"total wall time {outcome.elapsed_s:.1f} s; wrote {names} to {outcome.out_dir}")
+    return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
