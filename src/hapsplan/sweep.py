@@ -85,6 +85,8 @@ from datetime import date, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+import numpy as np
+
 from hapsplan.build import load_city, load_orbits
 from hapsplan.config import (
     CityConfig,
@@ -400,7 +402,7 @@ def _cached_orbits(orbits_json: str, token: str | None) -> Any:
 
 
 def _in_dask_worker() -> bool:
-    try:
+    try:  # Dask: imported only to ask whether this process is a Dask worker
         from distributed import get_worker
 
         get_worker()
@@ -469,7 +471,7 @@ def _result_of(summary: Mapping[str, Any]) -> dict[str, Any]:
 
 def _log_attempt(topic: str) -> None:
     """Record an attempt as a Dask event under ``topic`` (no-op outside a Dask worker)."""
-    try:
+    try:  # Dask: imported only to ask whether this process is a Dask worker
         from distributed import get_worker
 
         worker = get_worker()
@@ -632,7 +634,7 @@ def _attempts(client: Client, topic: str) -> int | None:
 
 
 def _distributed(runs: Sequence[SweepRun], ledger: _Ledger, client: Client) -> None:
-    from distributed import as_completed
+    from distributed import as_completed  # Dask: imported only where a cluster is used
 
     token = uuid.uuid4().hex[:8]  # this invocation's tasks and events, on a shared scheduler
     futures = {}
@@ -774,7 +776,7 @@ def fig_min_count_vs_threshold(
     -------
     matplotlib.figure.Figure
     """
-    import numpy as np
+    # matplotlib is imported when a figure is drawn: the workers import this module too
     from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator
 
@@ -954,6 +956,7 @@ def _with_client(
     log: TextIO | None,
     cluster_factory: Callable[..., Any] | None,
 ) -> dict[str, dict[str, Any]]:
+    # Dask is imported only where a cluster is used (not for --workers 0 or in a worker)
     import dask
     from distributed import Client, LocalCluster
 
