@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from dataclasses import replace as dataclasses_replace
 
 import numpy as np
 import pytest
@@ -236,3 +237,25 @@ def test_presets_and_settings_round_trip():
         OptimizerSettings.preset("fast")
     with pytest.raises(ValueError):
         OptimizerSettings(mutation="sometimes")
+
+
+def test_settings_from_a_run_configuration() -> None:
+    from hapsplan.config import RunConfig
+    from hapsplan.runner import optimizer_settings
+
+    config = RunConfig.model_validate(
+        {
+            "haps": {"count_min": 2, "count_max": 5},
+            "optimizer": {"preset": "robust", "population": 16, "threshold_m": 18.0},
+        }
+    )
+    s = OptimizerSettings.from_config(config)
+    # unset optimiser fields keep the preset's values; set ones replace them
+    expected = OptimizerSettings.preset(
+        "robust", population=16, threshold_m=18.0, count_min=2, count_max=5
+    )
+    assert s.generations == RunConfig().optimizer.generations
+    assert s == dataclasses_replace(expected, generations=s.generations)
+    # the run and the comparison read a configuration the same way
+    assert s == optimizer_settings(config)
+    assert OptimizerSettings.from_config(RunConfig()) == optimizer_settings(RunConfig())

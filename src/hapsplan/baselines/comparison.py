@@ -22,10 +22,10 @@ from hapsplan.baselines.registry import BUDGETED, DISPLAY_NAMES, METHODS
 from hapsplan.optimize import OptimizerSettings
 from hapsplan.region import HapsRegion
 from hapsplan.rundir import atomic_write_text
+from hapsplan.scenario import Scenario
 
 if TYPE_CHECKING:
     from hapsplan.config import RunConfig
-    from hapsplan.scenario import Scenario
 
 
 #: File names written by :func:`compare_command`.
@@ -473,9 +473,6 @@ def compare_command(
     ValueError
         If ``seeds`` or ``budget`` is below 1.
     """
-    from hapsplan.runner import optimizer_settings
-    from hapsplan.scenario import Scenario
-
     if int(seeds) < 1:
         raise ValueError(f"--seeds must be at least 1, got {seeds}")
     if budget is not None and int(budget) < 1:
@@ -488,7 +485,7 @@ def compare_command(
     say = log if log is not None else (lambda _msg: None)
     t0 = time.perf_counter()
     scenario = Scenario.from_config(config)
-    settings = optimizer_settings(config)
+    settings = OptimizerSettings.from_config(config)
     first = config.optimizer.seed
     say(
         f"scenario built in {time.perf_counter() - t0:.1f} s "

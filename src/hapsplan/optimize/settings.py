@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:
+    from hapsplan.config import RunConfig
 
 
 @dataclass(frozen=True)
@@ -179,6 +182,43 @@ class OptimizerSettings:
         else:
             raise ValueError(f"unknown preset {name!r} (use 'paper' or 'robust')")
         return dataclasses.replace(base, **overrides)
+
+    @classmethod
+    def from_config(cls, config: RunConfig) -> OptimizerSettings:
+        """The settings a run configuration asks for.
+
+        The configured preset (``config.optimizer.preset``), with every optimiser field the
+        configuration sets replaced, ``threshold_m`` from ``config.optimizer`` and the count
+        range from ``config.haps``.
+
+        Parameters
+        ----------
+        config : hapsplan.config.RunConfig
+
+        Returns
+        -------
+        OptimizerSettings
+        """
+        oc = config.optimizer
+        fields = {
+            "population": oc.population,
+            "generations": oc.generations,
+            "crossover_probability": oc.crossover_probability,
+            "mutation_probability": oc.mutation_probability,
+            "eta_crossover": oc.eta_crossover,
+            "eta_mutation": oc.eta_mutation,
+            "d_dec_threshold": oc.d_dec_threshold,
+            "d_obj_threshold": oc.d_obj_threshold,
+            "blx_alpha": oc.blx_alpha,
+            "mutation": oc.mutation,
+            "eliminate_duplicates": oc.eliminate_duplicates,
+            "count_step_prob": oc.count_step_prob,
+        }
+        changes = {k: v for k, v in fields.items() if v is not None}
+        changes["threshold_m"] = oc.threshold_m
+        changes["count_min"] = config.haps.count_min
+        changes["count_max"] = config.haps.count_max
+        return dataclasses.replace(cls.preset(oc.preset), **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """Field values as a JSON-friendly dict (all are scalars, so a shallow copy)."""
