@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "Scenario": "hapsplan.scenario",
+    "EvaluationResult": "hapsplan.scenario",
     "City": "hapsplan.city",
     "Gaussian": "hapsplan.errors",
     "GaussianMixture": "hapsplan.errors",
@@ -23,6 +24,7 @@ _EXPORTS = {
 
 __all__ = [
     "City",
+    "EvaluationResult",
     "Gaussian",
     "GaussianMixture",
     "HapsRegion",
@@ -44,4 +46,4 @@ if TYPE_CHECKING:  # pragma: no cover
     from hapsplan.crlb import crlb_3d_m
     from hapsplan.errors import Gaussian, GaussianMixture, fisher_information
     from hapsplan.region import HapsRegion
-    from hapsplan.scenario import Scenario
+    from hapsplan.scenario import EvaluationResult, Scenario
