@@ -1,0 +1,80 @@
+"""Tests of hapsplan.orbits.base: SatelliteSet, the shared select/at/at_many, visible_mask."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import pytest
+
+from hapsplan.geodesy import lla_to_ecef, look_angles
+from hapsplan.orbits import (
+    DEFAULT_EPOCH_UTC,
+    ConstellationBase,
+    NominalConstellation,
+    SatelliteSet,
+    default_constellation,
+    visible_mask,
+)
+from orbits.orbit_data import WALL_ST_ECEF
+
+
+def test_every_source_shares_the_base(almanac, elko):
+    sources = [default_constellation(), NominalConstellation.gps24(), almanac, elko]
+    for cons in sources:
+        assert isinstance(cons, ConstellationBase)
+        assert len(cons.names) == len(cons.systems) == len(cons.ids)
+        assert cons.select(sorted(set(cons.systems))) is cons  # everything kept: itself
+    with pytest.raises(ValueError, match="has no satellites of systems"):
+        almanac.select(["GAL"])
+    with pytest.raises(ValueError, match="has no slots of systems"):
+        NominalConstellation.gps24().select("GLO")
+    gps = elko.select(["GPS"])
+    assert set(gps.systems) == {"GPS"} and set(gps.ids) < set(elko.ids)
+
+
+def test_at_many_equals_loop_of_at_exactly(almanac, elko):
+    epochs = [datetime(2018, 7, 29, 10, tzinfo=UTC) + timedelta(minutes=7 * k) for k in range(20)]
+    cases = [
+        (
+            default_constellation(),
+            [DEFAULT_EPOCH_UTC + timedelta(minutes=13 * k) for k in range(25)],
+        ),
+        (NominalConstellation.of(["GPS", "GAL", "BDS", "GLO"]), epochs),
+        (almanac, [almanac.toa_utc + timedelta(hours=k) for k in range(-5, 15)]),
+        (elko, epochs),
+    ]
+    for cons, times in cases:
+        many = cons.at_many(times)
+        assert len(many) == len(times)
+        for got, t in zip(many, times, strict=True):
+            one = cons.at(t)
+            assert got.epoch_utc == t and got.names == one.names and got.ids == one.ids
+            np.testing.assert_array_equal(got.ecef_m, one.ecef_m)
+    assert elko.at_many([]) == []
+
+
+def test_satellite_set_select_and_validation():
+    sats = NominalConstellation.of(["GPS", "GLO"]).at(DEFAULT_EPOCH_UTC)
+    glo = sats.select(["GLO"])
+    assert len(glo) == 24 and set(glo.systems) == {"GLO"}
+    np.testing.assert_array_equal(glo.ecef_m, sats.ecef_m[24:])
+    assert len(sats.select("gps")) == 24
+    assert len(sats.select(["GAL"])) == 0 and sats.select(["GAL"]).ecef_m.shape == (0, 3)
+    with pytest.raises(ValueError, match="unknown satellite systems"):
+        sats.select(["XYZ"])
+    with pytest.raises(ValueError):
+        sats.ecef_m[0, 0] = 1.0  # read-only
+    with pytest.raises(ValueError, match="differ in length"):
+        SatelliteSet(("a",), ("GPS", "GPS"), np.zeros((1, 3)), DEFAULT_EPOCH_UTC, "x")
+
+
+def test_visible_mask_shapes_and_threshold():
+    sats = default_constellation().at(DEFAULT_EPOCH_UTC)
+    rx = np.stack([WALL_ST_ECEF, lla_to_ecef((-33.9, 151.2, 30.0))])
+    mask = visible_mask(rx, sats.ecef_m, 10.0)
+    el = look_angles(rx, sats.ecef_m)[..., 1]
+    assert mask.shape == (2, 32)
+    np.testing.assert_array_equal(mask, el >= 10.0)
+    assert visible_mask(rx, np.zeros((0, 3)), 10.0).shape == (2, 0)
+    assert visible_mask(WALL_ST_ECEF, sats.ecef_m, -90.0).all()

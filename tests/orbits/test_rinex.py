@@ -1,0 +1,210 @@
+"""Tests of hapsplan.orbits.rinex: parsing, filtering, BeiDou GEO and record consistency."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import pytest
+
+from hapsplan.geodesy import ecef_to_lla
+from hapsplan.orbits import AlmanacConstellation, RinexNavConstellation
+from orbits.orbit_data import (
+    BRDC_2015,
+    C01_RECORD,
+    ELKO_2018,
+    block_id,
+    block_values,
+    read,
+    split_rinex,
+    write_records,
+)
+
+#: An epoch every system of the ELKO extract covers (records 08:00 ... 15:00).
+ELKO_EPOCH = datetime(2018, 7, 29, 11, tzinfo=UTC)
+
+
+def test_rinex_orbit_radii(elko, brdc):
+    # a: GPS 26 560 km (e < 0.02 -> +-530 km), Galileo 29 600 km (healthy e < 0.001 -> +-30 km),
+    # BeiDou MEO 27 906 km and IGSO 42 164 km (e < 0.01), GLONASS 25 510 km (e < 0.002).
+    bounds = {
+        "GPS": [(26_560, 600)],
+        "GAL": [(29_600, 40)],
+        "GLO": [(25_510, 100)],
+        "BDS": [(27_906, 100), (42_164, 450)],
+    }
+    seen = set()
+    for cons, epoch in ((brdc, datetime(2015, 10, 7, 1, tzinfo=UTC)), (elko, ELKO_EPOCH)):
+        sats = cons.at(epoch)
+        r_km = np.linalg.norm(sats.ecef_m, axis=1) / 1e3
+        for r, system in zip(r_km, sats.systems, strict=True):
+            seen.add(system)
+            assert any(abs(r - a) < tol for a, tol in bounds[system]), (system, r)
+    assert seen == {"GPS", "GAL", "BDS", "GLO"}
+
+
+def test_rinex_reports_skipped_and_filters(elko, brdc):
+    assert brdc.skipped == {"unhealthy records": 1}  # G10, health 63
+    assert elko.skipped == {"unhealthy records": 4}
+    assert "skipped 4 unhealthy records" in elko.source
+    ids = elko.satellite_ids
+    # G04 (health 63), E14/E18 (eccentric, flagged) and the 2018 BDS-3 test satellite C20 are out.
+    assert "G04" not in ids and "E14" not in ids and "E18" not in ids and "C20" not in ids
+    assert {"G09", "E01", "C11", "R01"} <= set(ids)
+    gal = elko.select(["GAL"]).at(ELKO_EPOCH)
+    assert set(gal.systems) == {"GAL"} and len(gal) >= 6
+
+
+def test_rinex_refuses_epochs_outside_its_records(brdc, elko):
+    """The broadcast age guard: no record within its system's age (GPS 2 h) -> one sentence."""
+    last = brdc.validity_utc[1]
+    assert len(brdc.at(last + timedelta(hours=1.9))) > 0
+    for cons, epoch in (
+        (brdc, last + timedelta(hours=2.1)),
+        (brdc, datetime(2035, 10, 7, tzinfo=UTC)),
+        (elko.select("GPS"), ELKO_EPOCH + timedelta(days=3)),
+    ):
+        with pytest.raises(ValueError, match="is outside the coverage of") as info:
+            cons.at(epoch)
+        text = str(info.value)
+        assert epoch.isoformat() in text and text.endswith(".") and "\n" not in text
+
+
+def test_bds_geo_is_geostationary_at_140e(tmp_path):
+    """C01 (GEO, 140 E): with the GEO rotation it stays near the equator for +-6 h.
+
+    Treating the GEO elements like MEO ones would swing it by the ~5.7 deg element
+    inclination of the tilted frame.
+    """
+    path = tmp_path / "c01.rnx"
+    path.write_text(C01_RECORD)
+    cons = RinexNavConstellation.from_file(path)
+    toe = cons.validity_utc[0]
+    epochs = [toe + timedelta(hours=h) for h in range(-6, 7)]
+    pos = np.array([s.ecef_m[0] for s in cons.at_many(epochs)])
+    lla = ecef_to_lla(pos)
+    r_km = np.linalg.norm(pos, axis=1) / 1e3
+    assert np.all(np.abs(lla[:, 0]) < 2.0)
+    assert np.all(np.abs(lla[:, 1] - 140.0) < 0.5)
+    assert np.all(np.abs(r_km - 42_164.0) < 50.0)
+
+
+def _consecutive_pairs(blocks, v3, system, gap_s, n_max):
+    """Per satellite, one pair of healthy records whose reference times are gap_s apart."""
+    by_sat: dict[str, list[tuple[float, list[str]]]] = {}
+    for b in blocks:
+        sid = block_id(b, v3)
+        if sid[0] != system:
+            continue
+        vals = block_values(b, v3)
+        if system == "R":
+            if vals[6] != 0:
+                continue
+            parts = b[0][3:23].split()
+            t = datetime(*map(int, parts[:6]), tzinfo=UTC).timestamp()
+        else:
+            if vals[24] != 0:
+                continue
+            t = vals[21] * 604800.0 + vals[11]
+        by_sat.setdefault(sid, []).append((t, b))
+    pairs = []
+    for recs in by_sat.values():
+        recs.sort(key=lambda r: r[0])
+        for (t1, b1), (t2, b2) in zip(recs, recs[1:], strict=False):
+            if abs(t2 - t1 - gap_s) < 1.0:
+                pairs.append((b1, b2))
+                break
+    return pairs[:n_max]
+
+
+@pytest.mark.parametrize(
+    ("path", "system", "gap_s", "tol_m"),
+    [
+        (BRDC_2015, "G", 7200.0, 10.0),
+        (ELKO_2018, "G", 7200.0, 10.0),
+        (ELKO_2018, "E", 3600.0, 5.0),
+        (ELKO_2018, "C", 3600.0, 5.0),
+        (ELKO_2018, "R", 1800.0, 15.0),
+    ],
+)
+def test_rinex_consecutive_records_agree(tmp_path, path, system, gap_s, tol_m):
+    """A record propagated to the next record's reference time lands where that one says.
+
+    Broadcast orbits are fits good to ~1-2 m; measured worst cases are 4.5 m (GPS, 2 h),
+    1.1 m (Galileo), 1 m (BeiDou) and 6.3 m (GLONASS after 30 min of RK4 integration).
+    A sign error in IDOT, Omega dot, the harmonics or the GLONASS Coriolis terms gives
+    tens of metres to kilometres.
+    """
+    header, blocks, v3 = split_rinex(read(path))
+    pairs = _consecutive_pairs(blocks, v3, system, gap_s, n_max=12)
+    assert len(pairs) >= 5
+    first = RinexNavConstellation.from_file(
+        write_records(tmp_path / "a.rnx", header, [a for a, _ in pairs]), max_age_s=gap_s + 60
+    )
+    second = RinexNavConstellation.from_file(
+        write_records(tmp_path / "b.rnx", header, [b for _, b in pairs]), max_age_s=gap_s + 60
+    )
+    sids = [block_id(b, v3) for _, b in pairs]
+    errors = []
+    for sid, (_, b) in zip(sids, pairs, strict=True):
+        one = RinexNavConstellation.from_file(
+            write_records(tmp_path / "one.rnx", header, [b]), max_age_s=1e5
+        )
+        t_ref = one.validity_utc[0]
+        pa, pb = first.at(t_ref), second.at(t_ref)
+        errors.append(np.linalg.norm(pa.ecef_m[pa.ids.index(sid)] - pb.ecef_m[pb.ids.index(sid)]))
+    print(f"\n{system} consecutive records ({gap_s:.0f} s): max {max(errors):.2f} m")
+    assert max(errors) < tol_m
+
+
+def test_kepler_only_almanac_of_the_same_record_agrees(tmp_path):
+    """The record through the almanac algorithm (no harmonics, no Delta n, no IDOT).
+
+    Harmonic terms are a few hundred metres (Crs ~ 100 m, Cuc * r ~ 300 m), Delta n ~ 5e-9
+    rad/s adds ~500 m per hour: the two agree within 1 km at toe and 2 km at +-1 h, and do not
+    coincide (so the corrections are really applied).
+    """
+    header, blocks, v3 = split_rinex(read(BRDC_2015))
+    chosen = {}
+    for b in blocks:
+        vals = block_values(b, v3)
+        if vals[24] == 0 and vals[11] == 259200.0:  # toe Wed 00:00 GPST
+            chosen.setdefault(block_id(b, v3), vals)
+    vals = list(chosen.values())
+    alm = AlmanacConstellation(
+        prns=[int(s[1:]) for s in chosen],
+        full_week=[int(v[21]) for v in vals],
+        toa_s=[v[11] for v in vals],
+        e=[v[8] for v in vals],
+        i_rad=[v[15] for v in vals],
+        omega_dot_rad_s=[v[18] for v in vals],
+        sqrt_a=[v[10] for v in vals],
+        omega0_rad=[v[13] for v in vals],
+        arg_perigee_rad=[v[17] for v in vals],
+        m0_rad=[v[6] for v in vals],
+        source="test",
+    )
+    full = RinexNavConstellation.from_file(
+        write_records(
+            tmp_path / "toe.rnx",
+            header,
+            [
+                b
+                for b in blocks
+                if block_values(b, v3)[11] == 259200.0 and block_values(b, v3)[24] == 0
+            ],
+        )
+    )
+    toe_utc = datetime(2015, 10, 7, tzinfo=UTC) - timedelta(seconds=17)
+    for hours, tol_m in ((0.0, 1000.0), (1.0, 2000.0), (-1.0, 2000.0)):
+        t = toe_utc + timedelta(hours=hours)
+        a_sats, f_sats = alm.at(t), full.at(t)
+        d_m = np.array(
+            [
+                np.linalg.norm(a_sats.ecef_m[k] - f_sats.ecef_m[f_sats.ids.index(sid)])
+                for k, sid in enumerate(a_sats.ids)
+            ]
+        )
+        assert len(d_m) == 8  # the healthy 00:00 records of the fixture
+        assert d_m.max() < tol_m
+        assert d_m.min() > 10.0
