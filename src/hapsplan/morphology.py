@@ -478,7 +478,7 @@ def p1410_los_probability(
 
         ``P_LOS = prod_i [1 - exp(-h_i^2 / (2 gamma^2))]``
 
-    (also Al-Hourani et al. [2]_, eq. (1), with ``m + 1 = N``). For a transmitter at height
+    (also Al-Hourani et al. [2]_, with ``m + 1 = N``). For a transmitter at height
     ``h_tx`` and elevation ``theta``, ``r = (h_tx - h_rx) / tan(theta)``. Without ``h_tx``
     (a source far above the roofs: GNSS satellites, HAPS at 20 km), ``r -> inf``, the spacing
     ``r / N -> 1000 / sqrt(alpha beta)`` m and, counting buildings from the receiver,
@@ -530,7 +530,7 @@ def p1410_los_probability(
 def al_hourani_los_probability(
     elevation_deg: ArrayLike, environment_name: str | BuiltUpEnvironment
 ) -> NDArray[np.float64]:
-    """The fitted LOS sigmoid of Al-Hourani et al. [2]_, eq. (3).
+    """The fitted LOS sigmoid of Al-Hourani et al. [2]_.
 
     ``P_LOS(theta) = 1 / (1 + a exp(-b (theta - a)))``, theta in degrees, with the (a, b)
     of :data:`ENVIRONMENTS`.
@@ -604,8 +604,8 @@ def los_curves(
     Street receivers are drawn in a central square of half-side ``roi_half_width_m``; each
     looks at ``n_azimuths`` stratified azimuths (:func:`stratified_azimuths_deg`) at every
     elevation. The city must reach far enough beyond the square that rays leaving it are
-    above the tallest roofs; with the defaults (2 km square, 200 m region) that holds to
-    15 deg in every environment except for the rare high-rise towers over ~160 m.
+    above the tallest roofs; with the defaults (2 km square, 200 m region) a ray at 15 deg
+    leaves the city 216 m up, above all but 1 in 10,000 high-rise buildings.
 
     Parameters
     ----------
