@@ -15,8 +15,10 @@ Conventions
 
 References
 ----------
-.. [1] NIMA TR8350.2, "Department of Defense World Geodetic System 1984", 3rd ed., 2000.
-.. [2] T. Takasu, RTKLIB ``rtkcmn.c``: ``pos2ecef``, ``ecef2pos``, ``xyz2enu``, ``satazel``.
+.. [1] National Imagery and Mapping Agency, "Department of Defense World Geodetic System 1984,"
+       NIMA TR8350.2, 3rd ed., 2000.
+.. [2] T. Takasu, RTKLIB: an open source program package for GNSS positioning, ``src/rtkcmn.c``:
+       ``pos2ecef``, ``ecef2pos``, ``xyz2enu``, ``satazel``.
 """
 
 from __future__ import annotations
