@@ -73,7 +73,6 @@ import io
 import itertools
 import json
 import logging
-import math
 import os
 import sys
 import time
@@ -87,6 +86,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
+from hapsplan._format import csv_cell, metres_text
 from hapsplan.build import load_city, load_orbits
 from hapsplan.config import (
     CityConfig,
@@ -97,7 +97,9 @@ from hapsplan.config import (
     parse_config,
     read_toml,
 )
-from hapsplan.runner import CHECKPOINT, SUMMARY, RunInterrupted, atomic_write_text, run_experiment
+from hapsplan.report import style as report_style
+from hapsplan.rundir import CHECKPOINT, SUMMARY, atomic_write_text, read_summary, summary_float
+from hapsplan.runner import RunInterrupted, run_experiment
 from hapsplan.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -443,7 +445,7 @@ def _completed_summary(run_dir: Path) -> dict[str, Any] | None:
     """
     path = Path(run_dir) / SUMMARY
     try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
+        summary = read_summary(path)
     except (OSError, ValueError):
         return None
     timing = summary.get("timing_s") if isinstance(summary, dict) else None
@@ -456,14 +458,11 @@ def _result_of(summary: Mapping[str, Any]) -> dict[str, Any]:
     """The ``sweep.csv`` result fields of a run summary."""
     best = summary["best"]
 
-    def metres(value: float | None) -> float:  # summary.json writes unbounded as null
-        return math.inf if value is None else float(value)
-
     return {
         "count": int(best["count"]),
-        "mean_crlb_m": metres(best["mean_crlb_m"]),
+        "mean_crlb_m": summary_float(best["mean_crlb_m"]),
         "feasible": bool(best["feasible"]),
-        "satellite_only_mean_crlb_m": metres(summary["satellite_only_mean_crlb_m"]),
+        "satellite_only_mean_crlb_m": summary_float(summary["satellite_only_mean_crlb_m"]),
         "evaluations": int(summary["evaluations"]),
         "wall_s": float(summary["elapsed_s"]),
     }
@@ -507,7 +506,6 @@ def run_one(run: SweepRun, event_topic: str | None = None) -> dict[str, Any]:
         None if resume else run.config,
         run.run_dir,
         resume=resume,
-        progress=False,
         overrides=run.params,
         scenario_factory=_shared_scenario,
     )
@@ -515,18 +513,6 @@ def run_one(run: SweepRun, event_topic: str | None = None) -> dict[str, Any]:
 
 
 # =========================================================================== client side
-def _csv_value(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return str(int(value))
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "nan")
-    if isinstance(value, list | dict):
-        return json.dumps(value)
-    return str(value)
-
-
 def write_sweep_csv(path: Path, sweep: Sweep, rows: Mapping[str, Mapping[str, Any]]) -> None:
     """Write ``sweep.csv`` atomically: one row per run, in grid order.
 
@@ -546,21 +532,14 @@ def write_sweep_csv(path: Path, sweep: Sweep, rows: Mapping[str, Mapping[str, An
         row = rows.get(run.run_id, {"status": "pending"})
         writer.writerow(
             [run.run_id]
-            + [_csv_value(run.params[k]) for k in sweep.keys]
-            + [_csv_value(row.get(c)) for c in RESULT_COLUMNS]
+            + [csv_cell(run.params[k]) for k in sweep.keys]
+            + [csv_cell(row.get(c)) for c in RESULT_COLUMNS]
         )
     atomic_write_text(path, buf.getvalue())
 
 
-def _metres(value: float | None) -> str:
-    """A CRLB for a progress line (``None``, JSON's unbounded value, or inf: 'unbounded')."""
-    if value is None or not math.isfinite(value):
-        return "unbounded"
-    return f"{value:.2f} m"
-
-
 def _describe(run: SweepRun) -> str:
-    return ", ".join(f"{k}={_csv_value(v)}" for k, v in run.params.items()) or "base"
+    return ", ".join(f"{k}={csv_cell(v)}" for k, v in run.params.items()) or "base"
 
 
 def _one_line(exc: BaseException) -> str:
@@ -592,7 +571,7 @@ class _Ledger:
         verdict = "meets" if result["feasible"] else "misses"
         self.say(
             f"[{self.finished}/{len(self.sweep.runs)}] {run.run_id} ({_describe(run)}): "
-            f"{result['count']} HAPS, mean 3D CRLB {_metres(result['mean_crlb_m'])} "
+            f"{result['count']} HAPS, mean 3D CRLB {metres_text(result['mean_crlb_m'])} "
             f"({verdict} tau), {result['wall_s']:.1f} s"
             + (", resumed" if result.get("resumed") else "")
         )
@@ -780,10 +759,8 @@ def fig_min_count_vs_threshold(
     from matplotlib.lines import Line2D
     from matplotlib.ticker import MaxNLocator
 
-    from hapsplan import report
-
-    width_in = width_in or report.COLUMN_WIDTH_IN
-    varied = [k for k in sweep.keys if len({_csv_value(r.params[k]) for r in sweep.runs}) > 1]
+    width_in = width_in or report_style.COLUMN_WIDTH_IN
+    varied = [k for k in sweep.keys if len({csv_cell(r.params[k]) for r in sweep.runs}) > 1]
     design_keys = [k for k in varied if k != _THRESHOLD_KEY and not _is_spread_key(k)]
     done = [
         (run, rows[run.run_id])
@@ -793,17 +770,17 @@ def fig_min_count_vs_threshold(
     n_max = max((run.config.haps.count_max for run in sweep.runs), default=8)
     groups: dict[tuple, list[tuple[float, int, bool]]] = {}
     for run, row in done:
-        label = tuple(_csv_value(run.params[k]) for k in design_keys)
+        label = tuple(csv_cell(run.params[k]) for k in design_keys)
         groups.setdefault(label, []).append(
             (run.config.optimizer.threshold_m, int(row["count"]), bool(row["feasible"]))
         )
     thresholds = sorted({t for pts in groups.values() for t, _, _ in pts})
     step = float(np.min(np.diff(thresholds))) if len(thresholds) > 1 else 1.0
-    palette = report.OKABE_ITO
+    palette = report_style.OKABE_ITO
     colors = [palette[c] for c in ("blue", "orange", "green", "vermillion", "purple", "sky")]
     rng = np.random.default_rng(0)  # jitter only; fixed so the figure is reproducible
-    with report._style():
-        fig = report._new_figure(width_in, 0.75 * width_in)
+    with report_style.figure_style():
+        fig = report_style.new_figure(width_in, 0.75 * width_in)
         ax = fig.add_subplot()
         handles = []
         n_groups = max(len(groups), 1)
@@ -869,11 +846,9 @@ def fig_min_count_vs_threshold(
 
 def write_summary_figure(sweep: Sweep, rows: Mapping[str, Mapping[str, Any]]) -> list[Path]:
     """Write ``OUT/sweep_min_count_vs_threshold.png`` and ``.pdf`` (none without results)."""
-    from hapsplan import report
-
     if not any(row.get("status") == "done" for row in rows.values()):
         return []
-    png, pdf, _ = report.save_figure(
+    png, pdf, _ = report_style.save_figure(
         fig_min_count_vs_threshold(sweep, rows), sweep.out / FIGURE_STEM
     )
     return [png, pdf]
