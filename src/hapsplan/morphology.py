@@ -274,7 +274,7 @@ def street_receivers(
     n: int,
     *,
     roi_half_width_m: float,
-    seed: int = 0,
+    seed: int | np.random.Generator = 0,
     height_m: float = DEFAULT_HEIGHT_M,
     clearance_m: float = DEFAULT_CLEARANCE_M,
 ) -> NDArray[np.float64]:
@@ -288,8 +288,8 @@ def street_receivers(
         Number of receivers.
     roi_half_width_m : float
         Half the side of the square region of interest about the frame origin [m].
-    seed : int
-        Seed of the draw (:func:`hapsplan.receivers.sample_street_receivers`).
+    seed : int or Generator
+        Seed (or generator) of the draw (:func:`hapsplan.receivers.sample_street_receivers`).
     height_m : float
         Antenna height above the ground [m] (1.5 m, a handheld).
     clearance_m : float
@@ -308,7 +308,7 @@ def street_receivers(
 
 
 def stratified_azimuths_deg(
-    n_receivers: int, n_azimuths: int, seed: int = 0
+    n_receivers: int, n_azimuths: int, seed: int | np.random.Generator = 0
 ) -> NDArray[np.float64]:
     """Azimuths uniform on the circle, stratified: ``(k + u_i) 360 / A`` per receiver ``i``.
 
@@ -320,15 +320,16 @@ def stratified_azimuths_deg(
     ----------
     n_receivers, n_azimuths : int
         Receivers ``N`` and azimuths per receiver ``A``.
-    seed : int
-        Seed of the offsets.
+    seed : int or Generator
+        Seed (or generator) of the offsets.
 
     Returns
     -------
     (N, A) float
         Azimuths clockwise from north [deg], in [0, 360).
     """
-    u = np.random.default_rng(seed).random(n_receivers)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    u = rng.random(n_receivers)
     return (np.arange(n_azimuths)[None, :] + u[:, None]) * (360.0 / n_azimuths)
 
 
@@ -614,7 +615,8 @@ def los_curves(
     elevation_deg : (E,) float
         Elevations in (0, 90] [deg].
     extent_m, seed, origin_lla
-        City (:func:`itu_p1410_city`); ``seed`` also seeds receivers and azimuths.
+        City (:func:`itu_p1410_city`); receivers and azimuths come from two streams spawned
+        from ``numpy.random.SeedSequence(seed)``.
     n_receivers, n_azimuths : int
         Receivers and azimuths per receiver.
     roi_half_width_m : float
@@ -629,10 +631,12 @@ def los_curves(
     env = environment(environment_name)
     el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
     city = itu_p1410_city(env, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
+    # Independent streams for the receivers and the azimuths (the city uses ``seed`` itself).
+    rx_rng, az_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     rx = street_receivers(
-        city, n_receivers, roi_half_width_m=roi_half_width_m, seed=seed, height_m=rx_height_m
+        city, n_receivers, roi_half_width_m=roi_half_width_m, seed=rx_rng, height_m=rx_height_m
     )
-    az = stratified_azimuths_deg(n_receivers, n_azimuths, seed=seed)
+    az = stratified_azimuths_deg(n_receivers, n_azimuths, seed=az_rng)
     ray = los_raytraced(city, rx, az, el)
     exact = los_footprints_exact(city, rx, az, el)
     return LosCurves(
