@@ -52,6 +52,9 @@ ML_ITERATIONS = 60
 #: ``_CHECK_EVERY`` iterations [m]; converged solutions leave the iterations.
 ML_TOLERANCE_M = 1e-4
 _CHECK_EVERY = 5
+#: Over-relaxation of the EM steps after the first ``_RELAX_AFTER`` iterations.
+ML_RELAXATION = 1.5
+_RELAX_AFTER = 3
 
 
 @dataclass(frozen=True)
@@ -476,6 +479,9 @@ def solve_ml(
                 r, u = links.residuals(rho_a, pos, clock)
                 w, off, _ = _mixture_terms(r, params)
                 dp, dc = links.increment(u, w, r - off)
+                if it >= _RELAX_AFTER:
+                    dp = tuple(ML_RELAXATION * d for d in dp)
+                    dc = ML_RELAXATION * dc
                 pos = (pos[0] + dp[0], pos[1] + dp[1], pos[2] + dp[2])
                 clock = clock + dc
                 step = np.sqrt(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2])[0]
@@ -569,9 +575,15 @@ def simulate_positioning(
     if idx.size and idx.max() >= len(models):
         raise ValueError(f"model_index reaches {idx.max()} but only {len(models)} models given")
     table = LinkModelTable.from_models(models)
+    # Pack each receiver's used links to the front and drop slots no receiver uses (satellites
+    # below the mask): the iterations cost in proportion to the link axis.
+    n_all = idx.shape[1]
+    order = np.argsort(idx < 0, axis=1, kind="stable")[:, : max(int((idx >= 0).sum(1).max()), 1)]
+    idx = np.take_along_axis(idx, order, axis=1)
+    src = np.take_along_axis(src, order[..., None], axis=1)
+    sys_idx = np.take_along_axis(_system_index(system_index, order.shape[:1] + (n_all,)), order, 1)
     ok = idx >= 0
     idx0 = np.where(ok, idx, 0)
-    sys_idx = _system_index(system_index, ok.shape)
     variance = np.where(ok, table.variance_m2[idx0], np.inf)
     mean = np.where(ok, table.mean_m[idx0], 0.0)
     inv_var = np.where(ok, 1.0 / table.variance_m2[idx0], 0.0)

@@ -1,0 +1,118 @@
+"""Monte-Carlo positioning: receiver-trials per second of each estimator of hapsplan.positioning.
+
+A "receiver-trial" is one receiver's fix from one draw of its pseudorange errors. The workload
+is like the default Wall Street scene with satellites only: 20 receivers, 9 GPS satellites above
+the mask each (about 20,000 km away), 86 % of the links NLOS with the paper's Table I models.
+Rows:
+
+* ``ml``, ``wls``, ``naive``: :func:`hapsplan.positioning.simulate_positioning` with that one
+  estimator (``ml`` includes the least-squares fits it starts from), error draws included;
+* baseline: the same mean-corrected WLS, Gauss-Newton with one ``numpy.linalg.lstsq`` per
+  receiver-trial and iteration in a Python loop, on a subset of the same draws; the ``ratio``
+  column is the speed-up of each estimator over it, measured alternately in the same process.
+
+The vectorised WLS is checked to agree with the loop to 1e-6 m before timing.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _util import best_of_pair, table, write_csv  # noqa: E402
+
+
+def workload(n_rx: int = 20, n_links: int = 9, seed: int = 0):
+    """Receivers, satellites, model indices (0 LOS, 1 NLOS) and the two error models."""
+    from hapsplan.errors import PAPER_TABLE_I
+
+    rng = np.random.default_rng(seed)
+    az = rng.uniform(0.0, 2 * np.pi, (n_rx, n_links))
+    el = np.arcsin(rng.uniform(np.sin(np.radians(10.0)), 1.0, (n_rx, n_links)))
+    u = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+    rx = rng.uniform(-200.0, 200.0, (n_rx, 3))
+    src = rx[:, None, :] + 2.2e7 * u
+    idx = (rng.uniform(size=(n_rx, n_links)) < 0.86).astype(int)
+    sat = PAPER_TABLE_I["satellite"]
+    return rx, src, idx, [sat.los, sat.nlos]
+
+
+def lstsq_loop(rho, src, rx, weight, offset, iterations):
+    """Gauss-Newton WLS, one ``numpy.linalg.lstsq`` per receiver-trial and iteration."""
+    n_trials, n_rx, _ = rho.shape
+    out = np.empty((n_trials, n_rx, 3))
+    sw = np.sqrt(weight)
+    for t in range(n_trials):
+        for r in range(n_rx):
+            pos, clock = rx[r].copy(), 0.0
+            for _ in range(iterations):
+                d = src[r] - pos
+                rng = np.linalg.norm(d, axis=1)
+                res = rho[t, r] - offset[r] - rng - clock
+                h = np.column_stack([-d / rng[:, None], np.ones(len(rng))])
+                step = np.linalg.lstsq(h * sw[r][:, None], res * sw[r], rcond=None)[0]
+                pos, clock = pos + step[:3], clock + step[3]
+            out[t, r] = pos
+    return out
+
+
+def run(quick: bool = False) -> list[dict]:
+    from hapsplan import positioning
+
+    rx, src, idx, models = workload()
+    n_trials = 200 if quick else 1000
+    n_loop = 20 if quick else 50  # trials of the baseline loop (all receivers)
+    repeat = 2 if quick else 3
+    table_ = positioning.LinkModelTable.from_models(models)
+    weight, offset = 1.0 / table_.variance_m2[idx], table_.mean_m[idx]
+    eps = positioning.draw_errors(models, idx, np.random.default_rng(1), n_loop)
+    rho = np.linalg.norm(src - rx[:, None], axis=-1)[None] + eps
+    ours, _ = positioning.solve_wls(
+        rho, src, np.ones(idx.shape, bool), weight, offset, rx, None, positioning.GN_ITERATIONS
+    )
+    ref = lstsq_loop(rho, src, rx, weight, offset, positioning.GN_ITERATIONS)
+    diff = float(np.max(np.abs(ours - ref)))
+    assert diff < 1e-6, diff
+
+    def baseline():
+        lstsq_loop(rho, src, rx, weight, offset, positioning.GN_ITERATIONS)
+
+    rows = []
+    for est in positioning.ESTIMATORS:
+
+        def ours_fn(est=est):
+            positioning.simulate_positioning(
+                rx, src, idx, models, np.random.default_rng(2), n_trials, estimators=(est,)
+            )
+
+        t_ours, t_base = best_of_pair(ours_fn, baseline, repeat)
+        rate = n_trials * len(rx) / t_ours
+        base_rate = n_loop * len(rx) / t_base
+        rows.append(
+            {
+                "estimator": est,
+                "receivers": len(rx),
+                "trials": n_trials,
+                "links": idx.shape[1],
+                "hapsplan_rx_trials_s": rate,
+                "lstsq_loop_rx_trials_s": base_rate,
+                "ratio": rate / base_rate,
+                "max_diff_wls_m": diff,
+            }
+        )
+    return rows
+
+
+def main(quick: bool = False) -> list[dict]:
+    rows = run(quick)
+    print("\n## Positioning Monte-Carlo: receiver-trials/s (ratio = speed-up over lstsq loop)\n")
+    print(table(rows))
+    write_csv("positioning", rows)
+    return rows
+
+
+if __name__ == "__main__":
+    main("--quick" in sys.argv)
