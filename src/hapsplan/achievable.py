@@ -309,7 +309,7 @@ def wls_rms_m(
 
     The receiver subtracts each link's error mean (the NLOS mixture mean, 0 for LOS) and weights
     the link by ``1 / V_k``; linearised, its error is zero-mean with covariance
-    ``(H^T V^-1 H)^-1`` (the best linear unbiased estimator [1]_, Sec. 6.5), so the RMS 3D error
+    ``(H^T V^-1 H)^-1`` (the best linear unbiased estimator [1]_, Ch. 6), so the RMS 3D error
     is ``sqrt(tr [(H^T V^-1 H)^-1]_pos)``. It equals the CRLB where every link is Gaussian.
 
     Parameters
