@@ -17,7 +17,8 @@ def number_text(value: Any, digits: int = 2, unit: str = "") -> str:
     """A number for tables and labels; non-finite values are spelled out.
 
     ``None`` (JSON ``null``, how a run folder stores a non-finite number) and ``inf`` read
-    "unbounded", NaN reads "n/a".
+    "unbounded", NaN reads "n/a". A value that rounds to zero reads without a sign
+    (``-0.004`` with two digits is ``"0.00"``, never ``"-0.00"``).
 
     Parameters
     ----------
@@ -37,14 +38,20 @@ def number_text(value: Any, digits: int = 2, unit: str = "") -> str:
         return "n/a"
     if math.isinf(v):
         return "unbounded"
-    return f"{v:.{digits}f}{unit}"
+    return f"{_fixed(v, digits)}{unit}"
+
+
+def _fixed(value: float, digits: int) -> str:
+    """``f"{value:.{digits}f}"`` of a finite value, without the sign of a negative zero."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and not any(c in "123456789" for c in text) else text
 
 
 def metres_text(value: float | None) -> str:
     """A CRLB for a progress line: ``"12.34 m"``; ``None``, inf or NaN read "unbounded"."""
     if value is None or not math.isfinite(value):
         return "unbounded"
-    return f"{value:.2f} m"
+    return f"{_fixed(value, 2)} m"
 
 
 def csv_cell(value: Any) -> str:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from hapsplan import __version__
 from hapsplan.config import RunConfig, load_config, parse_config, to_commented_toml
+from hapsplan.validate import check_haps_in_region, position_problem
 
 EXIT_BAD_INPUT = 2
 
@@ -29,6 +30,9 @@ def _haps_arg(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(
             f"--haps takes LAT,LON,ALT_M (degrees, degrees, metres), got {text!r}"
         ) from None
+    problem = position_problem((lat, lon, alt), kind="haps")
+    if problem is not None:
+        raise argparse.ArgumentTypeError(f"HAPS {text!r} is impossible: {problem}")
     return lat, lon, alt
 
 
@@ -67,7 +71,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from hapsplan.scenario import Scenario
 
     config, _ = _load_run_config(args)
-    evaluation = Scenario.from_config(config).evaluate(args.haps)
+    scenario = Scenario.from_config(config)
+    if args.haps:
+        # a HAPS outside the feasible region is refused, or evaluated with one warning each
+        for warning in check_haps_in_region(
+            args.haps, scenario.region, allow_outside=args.allow_outside
+        ):
+            print(f"hapsplan: warning: {warning}", file=sys.stderr)
+    evaluation = scenario.evaluate(args.haps)
     result = evaluation.to_dict()
     if args.json:
         json.dump(result, sys.stdout, indent=2)
@@ -134,6 +145,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--haps", type=_haps_arg, nargs="+", metavar="LAT,LON,ALT_M", help="HAPS positions"
     )
     p.add_argument("--receivers", type=int, help="number of street receivers")
+    p.add_argument(
+        "--allow-outside",
+        action="store_true",
+        help="evaluate HAPS outside the feasible region (with a warning) instead of refusing",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_evaluate)
 

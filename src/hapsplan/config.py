@@ -63,8 +63,11 @@ def _existing_path(value: Path | None) -> Path | None:
     return None if value is None else Path(value).expanduser()
 
 
-Latitude = Annotated[float, Field(ge=-90.0, le=90.0)]
-Longitude = Annotated[float, Field(ge=-180.0, le=180.0)]
+Latitude = Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
+Longitude = Annotated[float, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]
+#: An ellipsoidal height on or near the ground [m]: the range of
+#: hapsplan.validate.GROUND_HEIGHT_M (the schema imports no other hapsplan module).
+GroundHeight = Annotated[float, Field(ge=-500.0, le=9_000.0, allow_inf_nan=False)]
 
 
 class CityConfig(_Section):
@@ -76,7 +79,7 @@ class CityConfig(_Section):
     format: Literal["auto", "geojson", "osm", "mesh", "mitsuba"] = Field(
         "auto", description="File format; 'auto' infers it from the file suffix."
     )
-    origin_lla: tuple[Latitude, Longitude, float] | None = Field(
+    origin_lla: tuple[Latitude, Longitude, GroundHeight] | None = Field(
         None,
         description="Geodetic origin (deg, deg, m) of mesh/Mitsuba coordinates and of the "
         "city frame; empty = centre of the footprints (required for meshes).",

@@ -23,7 +23,6 @@ base of the nearest building footprint (the model has no street terrain; NYC bas
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hapsplan.city import City
 from hapsplan.geodesy import enu_to_lla, lla_to_enu
+from hapsplan.validate import position_problem
 
 __all__ = [
     "ReceiverError",
@@ -328,8 +328,11 @@ def load_receivers_csv(path: str | Path, origin_lla: ArrayLike) -> NDArray[np.fl
                 raise ReceiverError(
                     f"receiver file {path} line {line} has a non-numeric value"
                 ) from exc
-            if not all(math.isfinite(v) for v in (lat, lon, h)) or abs(lat) > 90.0:
-                raise ReceiverError(f"receiver file {path} line {line} has an invalid coordinate")
+            problem = position_problem((lat, lon, h), kind="ground")
+            if problem is not None:
+                raise ReceiverError(
+                    f"receiver file {path} line {line} has an invalid coordinate: {problem}"
+                )
             rows.append((lat, lon, h))
     if not rows:
         raise ReceiverError(f"receiver file {path} has no receivers")
