@@ -218,7 +218,7 @@ def test_an_interrupted_sweep_tells_how_to_continue(tmp_path, capsys, monkeypatc
     def ctrl_c(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sweep, "run_sweep", ctrl_c)
+    monkeypatch.setattr(sweep.execute, "run_sweep", ctrl_c)
     out = tmp_path / "out"
     rc = cli.main(["sweep", str(path), "--workers", "0", "--out", str(out)])
     assert rc == 130
