@@ -208,7 +208,7 @@ class _GenerationProgress:
             "" if rec.best_feasible else " (infeasible)"
         )
         if self._bar is None and sys.stderr.isatty():
-            from tqdm import tqdm
+            from tqdm import tqdm  # only for a terminal; logs get plain lines
 
             self._bar = tqdm(total=total, initial=rec.generation - 1, unit="gen", file=sys.stderr)
         if self._bar is not None:
