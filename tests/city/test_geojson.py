@@ -66,18 +66,20 @@ def test_geojson_multipolygon_with_hole(tmp_path):
     ]
     path = write_geojson(tmp_path / "blocks.geojson", feats)
     city = City.from_geojson(path, height_property="h", ground_property="g", units="m")
-    assert city.n_buildings == 1
-    assert len(city.footprints_enu_m) == 2
-    assert city.load_report.skipped == {
-        "non-positive height": 1,
-        "missing h": 1,
-        "not a polygon": 1,
-    }
-    assert "3 skipped" in city.load_report.summary()
+    # The two features without a usable height get the 9 m default; the point is skipped.
+    assert city.n_buildings == 3
+    assert len(city.footprints_enu_m) == 4
+    assert city.load_report.skipped == {"not a polygon": 1}
+    assert (city.load_report.heights_from_tag, city.load_report.heights_assumed) == (1, 2)
+    assert city.load_report.notes == (
+        "1 unreadable or non-positive h values fell back to the next height rule",
+    )
+    assert "1 skipped" in city.load_report.summary()
+    np.testing.assert_allclose(city.heights_m[2:], 9.0)
     outer = city.footprints_enu_m[0]
     assert len(outer.interiors) == 1
-    np.testing.assert_allclose(city.heights_m, 100.0)
-    np.testing.assert_allclose(city.base_m, 2.0, atol=0.2)  # ENU up incl. curvature
+    np.testing.assert_allclose(city.heights_m[:2], 100.0)
+    np.testing.assert_allclose(city.base_m[:2], 2.0, atol=0.2)  # ENU up incl. curvature
     # Area: 1e-3 deg square minus 6e-4 deg hole.
     assert outer.area == pytest.approx((111_000 * 1e-3) * (84_300 * 1e-3) * (1 - 0.36), rel=0.01)
     # A receiver in the courtyard sees the zenith but not a 30 deg source.
@@ -104,8 +106,8 @@ FEATURE = (
         ('{"type": "FeatureCollection", "features": []}', "has no features"),
         ('{"type": "Topology"}', "is not a GeoJSON FeatureCollection"),
         (
-            FEATURE.format(h=0, ring="[0,0],[0.001,0],[0.001,0.001],[0,0]"),
-            "has no buildings with a positive height",
+            FEATURE.format(h=0, ring="[0,0],[0.001,0],[0.002,0],[0,0]"),
+            "has no usable building [(]skipped: 1 no ring with an area[)]",
         ),
         (
             FEATURE.format(h=50, ring="[0,0],[NaN,0],[0.001,0.001],[0,0]"),

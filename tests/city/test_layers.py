@@ -9,6 +9,8 @@ LOADERS = [
     "errors",
     "records",
     "units",
+    "heights",
+    "lonlat",
     "files",
     "extrude",
     "shadow",

@@ -16,36 +16,41 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 def test_osm_loader():
     city = City.from_osm(DATA / "small_city.osm")
     rep = city.load_report
-    assert rep.loaded == 6
-    assert rep.skipped == {
-        "no height, building:levels or default height": 1,
-        "outline replaced by building:part": 1,
-    }
-    assert rep.heights_from_levels == 1 and rep.defaulted_heights == 0
+    # Every building is kept: E has no height tags and gets the 9 m default.
+    assert rep.loaded == 7
+    assert rep.skipped == {"outline replaced by building:part": 1}
+    assert (rep.heights_from_tag, rep.heights_from_levels, rep.heights_assumed) == (5, 1, 1)
     areas = np.array([p.area for p in city.footprints_enu_m])
     holes = [len(p.interiors) for p in city.footprints_enu_m]
     # Relation (outer ring from two ways, one inner) comes first; 40 ft.
-    assert holes == [1, 0, 0, 0, 0, 0]
+    assert holes == [1, 0, 0, 0, 0, 0, 0]
     assert city.heights_m[0] == pytest.approx(40 * FOOT_M)
     assert areas[0] == pytest.approx(
         (4e-4 * 111_040) * (5e-4 * 84_290) - (2e-4 * 111_040) * (3e-4 * 84_290), rel=0.01
     )
-    # Way "12 m", levels 4 x 3 m, the floating part 10 .. 20.5 m, and the two parts of G.
-    np.testing.assert_allclose(city.heights_m, [12.192, 12.0, 12.0, 10.5, 50.0, 35 * FOOT_M - 3.0])
-    np.testing.assert_allclose(city.base_m, [0, 0, 0, 10.0, 0, 3.0])
+    # Way "12 m", levels 4 x 3 m, the floating part 10 .. 20.5 m, E at the 9 m default,
+    # and the two parts of G.
+    np.testing.assert_allclose(
+        city.heights_m, [12.192, 12.0, 12.0, 10.5, 9.0, 50.0, 35 * FOOT_M - 3.0]
+    )
+    np.testing.assert_allclose(city.base_m, [0, 0, 0, 10.0, 0, 0, 3.0])
     # Floating part (10 .. 20.5 m): a segment passing under it is LOS, through it NLOS.
     c = city.footprints_enu_m[3].centroid
     rx = np.array([[c.x - 30, c.y, 1.5]])
     src = np.array([[c.x + 30, c.y, 4.0], [c.x + 30, c.y, 28.5], [c.x + 30, c.y, 60.0]])
     np.testing.assert_array_equal(city.los(rx, src)[0], [True, False, True])
 
-    with_default = City.from_osm(
-        DATA / "small_city.osm", default_height_m=9.0, metres_per_level=3.5
-    )
-    assert with_default.load_report.loaded == 7
-    assert with_default.load_report.defaulted_heights == 1
-    assert 14.0 in np.round(with_default.heights_m, 6)  # 4 levels x 3.5 m
-    assert 9.0 in with_default.heights_m
+    other = City.from_osm(DATA / "small_city.osm", default_height_m=11.0, metres_per_level=3.5)
+    assert other.load_report.loaded == 7
+    assert other.load_report.heights_assumed == 1
+    assert 14.0 in np.round(other.heights_m, 6)  # 4 levels x 3.5 m
+    assert 11.0 in other.heights_m
+    strict = City.from_osm(DATA / "small_city.osm", default_height_m=None)
+    assert strict.load_report.loaded == 6
+    assert strict.load_report.skipped == {
+        "no height or building:levels (no default height)": 1,
+        "outline replaced by building:part": 1,
+    }
 
 
 @pytest.mark.parametrize(
@@ -58,9 +63,15 @@ def test_osm_loader():
         (
             '<osm><node id="1" lat="0" lon="0"/><node id="2" lat="0" lon="0.001"/>'
             '<node id="3" lat="0.001" lon="0"/><way id="9"><nd ref="1"/><nd ref="2"/>'
-            '<nd ref="3"/><nd ref="1"/><tag k="building" v="yes"/>'
+            '<nd ref="3"/><nd ref="2"/><tag k="building" v="yes"/>'
             '<tag k="height" v="-3"/></way></osm>',
-            "has no buildings with a positive height",
+            "has no usable building [(]skipped: 1 unclosed way[)]",
+        ),
+        (
+            '<osm><node id="1" lat="0" lon="0"/><node id="2" lat="0" lon="0.001"/>'
+            '<node id="3" lat="0" lon="0.002"/><way id="9"><nd ref="1"/><nd ref="2"/>'
+            '<nd ref="3"/><nd ref="1"/><tag k="building" v="yes"/></way></osm>',
+            "has no usable building [(]skipped: 1 footprint without area[)]",
         ),
     ],
 )
@@ -77,7 +88,7 @@ def test_load_osm_returns_the_footprints_the_city_extrudes():
     record = load_osm(DATA / "small_city.osm")
     assert isinstance(record, FootprintSet)
     city = City.from_footprint_set(record)
-    assert city.n_buildings == record.load_report.loaded == 6
+    assert city.n_buildings == record.load_report.loaded == 7
     # One footprint per kept building here (no multipolygon splits), same heights and bases.
     np.testing.assert_array_equal(city.heights_m, record.heights_m)
     np.testing.assert_array_equal(city.base_m, record.base_m)

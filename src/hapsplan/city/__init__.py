@@ -16,6 +16,8 @@ module                        concept
 :mod:`.mitsuba`               Mitsuba 3 / Sionna RT scenes (:func:`load_mitsuba`)
 :mod:`.wall_street`           the embedded Lower Manhattan model (:func:`load_wall_street`)
 :mod:`.units`                 length tags (:func:`parse_length_m`)
+:mod:`.heights`               the height chain: tag, storeys, default (:class:`HeightRule`)
+:mod:`.lonlat`                lon/lat footprints: area test, to ENU
 :mod:`.files`                 file checks, safe XML, origin checks
 :mod:`.errors`                :class:`CityError`
 ============================  ================================================================
@@ -27,11 +29,12 @@ records, and a one-line ``City.from_<format>`` in :mod:`.model`.
 from hapsplan.city.errors import CityError
 from hapsplan.city.extrude import extrude_prisms
 from hapsplan.city.geojson import load_geojson
+from hapsplan.city.heights import DEFAULT_HEIGHT_M, DEFAULT_LEVELS_BY_TYPE, HeightRule
 from hapsplan.city.mesh import load_mesh
 from hapsplan.city.mitsuba import load_mitsuba
 from hapsplan.city.model import City
 from hapsplan.city.osm import load_osm
-from hapsplan.city.records import FootprintSet, LoadReport, MeshScene
+from hapsplan.city.records import LOAD_WARNING_SHARE, FootprintSet, LoadReport, MeshScene
 from hapsplan.city.units import METRES_PER_LEVEL_M, parse_length_m
 from hapsplan.city.wall_street import WALL_STREET_GEOJSON, load_wall_street
 
@@ -49,5 +52,9 @@ __all__ = [
     "load_mitsuba",
     "load_wall_street",
     "METRES_PER_LEVEL_M",
+    "DEFAULT_HEIGHT_M",
+    "DEFAULT_LEVELS_BY_TYPE",
+    "HeightRule",
+    "LOAD_WARNING_SHARE",
     "WALL_STREET_GEOJSON",
 ]

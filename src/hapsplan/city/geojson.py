@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from hapsplan.city.errors import CityError
 from hapsplan.city.files import check_file, check_origin, default_origin
+from hapsplan.city.heights import (
+    DEFAULT_HEIGHT_M,
+    METRES_PER_LEVEL_M,
+    HeightTally,
+    height_rule,
+)
+from hapsplan.city.lonlat import ring_has_area_lonlat
 from hapsplan.city.records import FootprintSet, LoadReport, count_skip
 from hapsplan.city.units import UNIT_M, parse_length_m
 from hapsplan.geodesy import lla_to_enu
@@ -25,8 +33,17 @@ def load_geojson(
     height_property: str = "height_roof",
     ground_property: str | None = "ground_elevation",
     units: str = "ft",
+    metres_per_level: float = METRES_PER_LEVEL_M,
+    default_height_m: float | None = DEFAULT_HEIGHT_M,
+    levels_by_type: Mapping[str, float] | None = None,
 ) -> FootprintSet:
     """Load 2.5D buildings from a GeoJSON file of footprints (WGS-84 lon/lat).
+
+    Heights follow the chain of :class:`~hapsplan.city.heights.HeightRule`
+    (``docs/city.md``, section 3): the ``height_property``, else the ``building:levels``
+    (+ ``roof:levels``) properties x ``metres_per_level``, else the default (per
+    ``building`` type, else ``default_height_m``). Only unusable geometry drops a feature:
+    not a polygon, no ring of four positions, or no area; each is counted by reason.
 
     Parameters
     ----------
@@ -43,13 +60,20 @@ def load_geojson(
     units : {"ft", "m"}
         Unit of bare numbers in both properties. The default (NYC Open Data preset,
         dataset 5zhs-2jue) is feet.
+    metres_per_level : float
+        Storey height [m] for ``building:levels`` and ``roof:levels`` (default 3 m).
+    default_height_m : float or None
+        Height [m] of a feature with neither a height nor storeys (default 9 m, three
+        storeys); None skips and counts such features instead.
+    levels_by_type : mapping of str to float, optional
+        Storeys assumed per ``building`` property value; default
+        :data:`~hapsplan.city.heights.DEFAULT_LEVELS_BY_TYPE`, ``{}`` for none.
 
     Returns
     -------
     FootprintSet
-        One building per feature (a MultiPolygon gives several footprints);
-        features with missing or non-positive heights, or without polygons, are
-        skipped and counted in ``load_report``.
+        One building per feature (a MultiPolygon gives several footprints), with a load
+        report that counts heights from the data, from storeys and assumed.
 
     Raises
     ------
@@ -59,6 +83,7 @@ def load_geojson(
     path = Path(path)
     if units not in UNIT_M:
         raise CityError(f"city file {path}: units must be 'ft' or 'm', not {units!r}")
+    rule = height_rule(path, metres_per_level, default_height_m, levels_by_type)
     check_file(path)
     try:
         with path.open("rb") as fh:
@@ -79,18 +104,18 @@ def load_geojson(
     heights: list[float] = []
     grounds: list[float] = []
     n_poly = 0
+    tally = HeightTally()
     for i_feature, feature in enumerate(features):
         geom = feature.get("geometry") if isinstance(feature, dict) else None
         props = (feature.get("properties") or {}) if isinstance(feature, dict) else {}
         if not isinstance(geom, dict) or geom.get("type") not in ("Polygon", "MultiPolygon"):
             count_skip(skipped, "not a polygon")
             continue
-        h = parse_length_m(props.get(height_property), units)
+        if not isinstance(props, dict):
+            props = {}
+        h, h_source, unreadable = rule.height(props, units, height_property)
         if h is None:
-            count_skip(skipped, f"missing {height_property}")
-            continue
-        if h <= 0.0:
-            count_skip(skipped, "non-positive height")
+            count_skip(skipped, f"no {height_property} or building:levels (no default height)")
             continue
         g = parse_length_m(props.get(ground_property), units) if ground_property else None
         polys = geom.get("coordinates") or []
@@ -112,7 +137,7 @@ def load_geojson(
                         f"city file {path} has a non-finite coordinate in feature {i_feature}"
                     )
                 rings.append(xy)
-            if not rings or len(rings[0]) < 4:
+            if not rings or len(rings[0]) < 4 or not ring_has_area_lonlat(rings[0]):
                 continue  # no usable shell
             for r, xy in enumerate(x for x in rings if len(x) >= 4):
                 rings_lonlat.append(xy)
@@ -120,12 +145,13 @@ def load_geojson(
             n_poly += 1
             got = True
         if not got:
-            count_skip(skipped, "empty geometry")
+            count_skip(skipped, "no ring with an area")
             continue
+        tally.add(h_source, unreadable)
         heights.append(h)
         grounds.append(0.0 if g is None else g)
     if not heights:
-        raise CityError(f"city file {path} has no buildings with a positive height")
+        raise CityError(f"city file {path} has no usable building ({_reasons(skipped)})")
     allxy = np.vstack(rings_lonlat)
     lon, lat = allxy[:, 0], allxy[:, 1]
     if np.any(np.abs(lat) > 90.0) or np.any(np.abs(lon) > 360.0):
@@ -159,7 +185,14 @@ def load_geojson(
     for r, (bld, _, _) in enumerate(ring_layout):
         first_up.setdefault(bld, pieces[r][0, 2])
     base_b = np.array([first_up[b] for b in range(len(heights))])
-    report = LoadReport(loaded=len(heights), skipped=skipped)
+    report = LoadReport(
+        loaded=len(heights),
+        skipped=skipped,
+        heights_from_tag=tally.from_tag,
+        heights_from_levels=tally.from_levels,
+        heights_assumed=tally.assumed,
+        notes=tally.notes(),
+    )
     return FootprintSet(
         footprints_enu_m=footprints,
         heights_m=np.asarray(heights)[fb],
@@ -168,3 +201,7 @@ def load_geojson(
         source=f"geojson:{path} ({len(heights)} buildings)",
         load_report=report,
     )
+
+
+def _reasons(skipped: dict[str, int]) -> str:
+    return "skipped: " + "; ".join(f"{n} {why}" for why, n in sorted(skipped.items()))

@@ -20,7 +20,7 @@ ground of the model (:mod:`hapsplan.receivers`). Terrain between buildings is no
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
@@ -34,12 +34,12 @@ from hapsplan.city.errors import CityError
 from hapsplan.city.extrude import clean_polygons, extrude_prisms
 from hapsplan.city.files import check_origin
 from hapsplan.city.geojson import load_geojson
+from hapsplan.city.heights import DEFAULT_HEIGHT_M, METRES_PER_LEVEL_M
 from hapsplan.city.mesh import load_mesh
 from hapsplan.city.mitsuba import load_mitsuba
 from hapsplan.city.osm import load_osm
 from hapsplan.city.records import FootprintSet, LoadReport, MeshScene
 from hapsplan.city.shadow import mesh_footprints
-from hapsplan.city.units import METRES_PER_LEVEL_M
 from hapsplan.city.wall_street import load_wall_street
 from hapsplan.visibility import (
     GRAZE_TOLERANCE_M,
@@ -325,6 +325,9 @@ class City:
         height_property: str = "height_roof",
         ground_property: str | None = "ground_elevation",
         units: str = "ft",
+        metres_per_level: float = METRES_PER_LEVEL_M,
+        default_height_m: float | None = DEFAULT_HEIGHT_M,
+        levels_by_type: Mapping[str, float] | None = None,
     ) -> City:
         """2.5D buildings from a GeoJSON file; see :func:`hapsplan.city.geojson.load_geojson`."""
         return cls.from_footprint_set(
@@ -334,6 +337,9 @@ class City:
                 height_property=height_property,
                 ground_property=ground_property,
                 units=units,
+                metres_per_level=metres_per_level,
+                default_height_m=default_height_m,
+                levels_by_type=levels_by_type,
             )
         )
 
@@ -352,7 +358,8 @@ class City:
         origin_lla: ArrayLike | None = None,
         *,
         metres_per_level: float = METRES_PER_LEVEL_M,
-        default_height_m: float | None = None,
+        default_height_m: float | None = DEFAULT_HEIGHT_M,
+        levels_by_type: Mapping[str, float] | None = None,
     ) -> City:
         """2.5D buildings from OpenStreetMap XML; see :func:`hapsplan.city.osm.load_osm`."""
         return cls.from_footprint_set(
@@ -361,6 +368,7 @@ class City:
                 origin_lla,
                 metres_per_level=metres_per_level,
                 default_height_m=default_height_m,
+                levels_by_type=levels_by_type,
             )
         )
 

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import shapely
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from hapsplan.city.errors import CityError
 from hapsplan.city.files import check_origin, default_origin, parse_xml
+from hapsplan.city.heights import (
+    DEFAULT_HEIGHT_M,
+    METRES_PER_LEVEL_M,
+    HeightTally,
+    height_rule,
+)
+from hapsplan.city.lonlat import has_area_lonlat, lonlat_to_enu_xy
 from hapsplan.city.records import FootprintSet, LoadReport, count_skip
-from hapsplan.city.units import METRES_PER_LEVEL_M, parse_length_m
-from hapsplan.geodesy import lla_to_enu
 
 __all__ = ["load_osm"]
 
@@ -23,9 +29,10 @@ def load_osm(
     origin_lla: ArrayLike | None = None,
     *,
     metres_per_level: float = METRES_PER_LEVEL_M,
-    default_height_m: float | None = None,
+    default_height_m: float | None = DEFAULT_HEIGHT_M,
+    levels_by_type: Mapping[str, float] | None = None,
 ) -> FootprintSet:
-    """Load 2.5D buildings from an OpenStreetMap XML file.
+    """Load 2.5D buildings from an OpenStreetMap XML file; no usable building is dropped.
 
     Buildings are ways tagged ``building`` or ``building:part`` (any value but
     ``no``) and ``type=multipolygon`` relations with those tags, whose ``outer`` and
@@ -33,10 +40,15 @@ def load_osm(
     convention, a ``building`` outline that contains a ``building:part`` is replaced by
     its parts (skipped, counted).
 
-    Heights: ``height`` (``"12"``, ``"12 m"``, ``"40 ft"``, ``"12,5"``), else
-    ``building:levels x metres_per_level``, else ``default_height_m``, else the building
-    is skipped. The prism starts at ``min_height`` (else
-    ``building:min_level x metres_per_level``, else 0) above a flat ground at ENU up 0.
+    Heights follow the chain of :class:`~hapsplan.city.heights.HeightRule`
+    (``docs/city.md``, section 3): ``height`` (``"12"``, ``"12 m"``, ``"40 ft"``,
+    ``"12,5"``; else ``building:height``), else ``(building:levels + roof:levels) x
+    metres_per_level``, else the default (one storey for garages, sheds and the like, five
+    for multi-storey car parks, else ``default_height_m``). The prism starts at
+    ``min_height`` (else ``building:min_level x metres_per_level``, else 0) above a flat
+    ground at ENU up 0. Only unusable geometry drops a building: an unclosed way or ring,
+    missing nodes or member ways, a footprint without area, or a part whose height is not
+    above its ``min_height``; each is counted by reason in the load report.
 
     Parameters
     ----------
@@ -45,20 +57,26 @@ def load_osm(
     origin_lla : (3,) float, optional
         ENU frame origin; default the centre of the buildings' bounding box at 0 m.
     metres_per_level : float
-        Storey height [m] for ``building:levels`` (default 3 m).
-    default_height_m : float, optional
-        Height [m] for buildings with neither ``height`` nor ``building:levels``.
+        Storey height [m] (default 3 m).
+    default_height_m : float or None
+        Height [m] for buildings with neither a height nor storeys (default 9 m, three
+        storeys); None skips and counts them instead.
+    levels_by_type : mapping of str to float, optional
+        Storeys assumed per ``building`` value; default
+        :data:`~hapsplan.city.heights.DEFAULT_LEVELS_BY_TYPE`, ``{}`` for none.
 
     Returns
     -------
     FootprintSet
+        With a load report that counts heights from tags, from storeys and assumed.
 
     Raises
     ------
     CityError
-        Missing, malformed or unsafe XML, or no building with a positive height.
+        Missing, malformed or unsafe XML, a bad height rule, or no usable building.
     """
     path = Path(path)
+    rule = height_rule(path, metres_per_level, default_height_m, levels_by_type)
     root = parse_xml(path)
     if root.tag != "osm":
         raise CityError(f"city file {path} is not OSM XML (root element <{root.tag}>)")
@@ -127,8 +145,8 @@ def load_osm(
             continue
         candidates.append(([refs], [], tags))
 
-    # Resolve geometry in lon/lat, then heights.
-    shells_ll: list[tuple[shapely.Polygon, dict[str, str]]] = []
+    # Resolve geometry in lon/lat, one entry per building (several shells stay one building).
+    buildings_ll: list[tuple[shapely.Geometry, dict[str, str]]] = []
     for outers, inners, tags in candidates:
         rings = outers + inners
         if any(r not in nodes for ring in rings for r in ring):
@@ -139,63 +157,62 @@ def load_osm(
             return [(nodes[r][1], nodes[r][0]) for r in ring]
 
         holes = [shapely.Polygon(xy(r)) for r in inners]
+        shells = []
         for shell in outers:
             p = shapely.Polygon(xy(shell))
             mine = [h.exterior.coords for h in holes if p.contains(h.representative_point())]
-            shells_ll.append((shapely.Polygon(p.exterior.coords, mine), tags))
-    if not shells_ll:
+            shells.append(shapely.Polygon(p.exterior.coords, mine))
+        geom = shells[0] if len(shells) == 1 else shapely.MultiPolygon(shells)
+        buildings_ll.append((geom, tags))
+    if not buildings_ll and not skipped:
         raise CityError(f"city file {path} has no buildings")
+    usable = has_area_lonlat(np.asarray([g for g, _ in buildings_ll], dtype=object))
+    if not buildings_ll:
+        usable = np.zeros(0, dtype=bool)
+    for _ in range(int(np.count_nonzero(~usable))):
+        count_skip(skipped, "footprint without area")
+    buildings_ll = [b for b, ok in zip(buildings_ll, usable, strict=True) if ok]
     # Simple 3D Buildings: outlines that contain parts are represented by the parts.
     part_points = [
-        shapely.Polygon(p).representative_point()
-        for p, t in shells_ll
-        if t.get("building:part", "no") != "no"
+        g.representative_point() for g, t in buildings_ll if t.get("building:part", "no") != "no"
     ]
     tree = shapely.STRtree(part_points) if part_points else None
-    kept: list[tuple[shapely.Polygon, float, float]] = []
-    n_default = n_levels = 0
-    for poly, tags in shells_ll:
+    kept: list[tuple[shapely.Geometry, float, float]] = []
+    tally = HeightTally()
+    for geom, tags in buildings_ll:
         is_outline = tags.get("building:part", "no") == "no"
-        if is_outline and tree is not None and len(tree.query(poly, "contains_properly")):
+        if is_outline and tree is not None and len(tree.query(geom, "contains_properly")):
             count_skip(skipped, "outline replaced by building:part")
             continue
-        h = parse_length_m(tags.get("height"))
-        from_levels = from_default = False
+        h, source, unreadable = rule.height(tags)
         if h is None:
-            levels = parse_length_m(tags.get("building:levels"))
-            if levels is not None:
-                h = levels * metres_per_level
-                from_levels = True
-            elif default_height_m is not None:
-                h = float(default_height_m)
-                from_default = True
-            else:
-                count_skip(skipped, "no height, building:levels or default height")
-                continue
-        mh = parse_length_m(tags.get("min_height"))
-        if mh is None:
-            min_level = parse_length_m(tags.get("building:min_level"))
-            mh = 0.0 if min_level is None else min_level * metres_per_level
+            count_skip(skipped, "no height or building:levels (no default height)")
+            continue
+        mh = rule.base(tags)
         if not h > mh:
             count_skip(skipped, "height not above min_height")
             continue
-        n_levels += from_levels
-        n_default += from_default
-        kept.append((poly, mh, h - mh))
+        tally.add(source, unreadable)
+        kept.append((geom, mh, h - mh))
     if not kept:
-        raise CityError(f"city file {path} has no buildings with a positive height")
-    all_ll = shapely.get_coordinates(np.asarray([k[0] for k in kept], dtype=object))
+        reasons = "; ".join(f"{n} {why}" for why, n in sorted(skipped.items()))
+        raise CityError(f"city file {path} has no usable building (skipped: {reasons})")
+    geoms_ll = np.asarray([k[0] for k in kept], dtype=object)
+    all_ll = shapely.get_coordinates(geoms_ll)
     origin = (
         default_origin(all_ll[:, 1], all_ll[:, 0])
         if origin_lla is None
         else check_origin(origin_lla, f"city file {path}")
     )
-    footprints = [_lonlat_polygon_to_enu(p, origin) for p, _, _ in kept]
+    geoms_enu = shapely.transform(geoms_ll, lambda ll: lonlat_to_enu_xy(ll, origin))
+    footprints = list(geoms_enu)
     report = LoadReport(
         loaded=len(kept),
         skipped=skipped,
-        defaulted_heights=n_default,
-        heights_from_levels=n_levels,
+        heights_from_tag=tally.from_tag,
+        heights_from_levels=tally.from_levels,
+        heights_assumed=tally.assumed,
+        notes=tally.notes(),
     )
     return FootprintSet(
         footprints_enu_m=footprints,
@@ -205,15 +222,6 @@ def load_osm(
         source=f"osm:{path} ({len(kept)} buildings)",
         load_report=report,
     )
-
-
-def _lonlat_polygon_to_enu(poly: shapely.Polygon, origin: NDArray[np.float64]) -> shapely.Polygon:
-    def conv(coords) -> NDArray[np.float64]:
-        ll = np.asarray(coords, dtype=np.float64)
-        lla = np.column_stack([ll[:, 1], ll[:, 0], np.full(len(ll), origin[2])])
-        return lla_to_enu(lla, origin)[:, :2]
-
-    return shapely.Polygon(conv(poly.exterior.coords), [conv(r.coords) for r in poly.interiors])
 
 
 def _assemble_rings(way_refs: list[list[str]]) -> list[list[str]] | None:
