@@ -16,6 +16,7 @@ from hapsplan.morphology import (
     al_hourani_los_probability,
     environment,
     itu_p1410_city,
+    itu_p1410_footprints,
     los_curves,
     los_footprints_exact,
     los_raytraced,
@@ -148,6 +149,17 @@ def test_same_seed_same_city_other_seed_other_heights():
         shapely.get_coordinates(np.asarray(a.footprints_enu_m)),
         shapely.get_coordinates(np.asarray(c.footprints_enu_m)),
     )
+
+
+def test_city_is_the_extrusion_of_the_footprint_set():
+    fs = itu_p1410_footprints("high-rise-urban", extent_m=400.0, seed=9, origin_lla=ORIGIN)
+    city = itu_p1410_city("high-rise-urban", extent_m=400.0, seed=9, origin_lla=ORIGIN)
+    direct = City.from_footprint_set(fs)
+    np.testing.assert_array_equal(city.vertices_enu_m, direct.vertices_enu_m)
+    np.testing.assert_array_equal(city.heights_m, fs.heights_m)
+    np.testing.assert_array_equal(fs.base_m, 0.0)
+    assert len(fs.footprints_enu_m) == fs.load_report.loaded == city.n_buildings
+    np.testing.assert_array_equal(city.origin_lla, ORIGIN)
 
 
 def test_street_receivers_are_in_the_streets_of_the_square():

@@ -47,7 +47,7 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from hapsplan.city import City, CityError, LoadReport
+from hapsplan.city import City, CityError, FootprintSet, LoadReport
 from hapsplan.receivers import DEFAULT_CLEARANCE_M, DEFAULT_HEIGHT_M, sample_street_receivers
 from hapsplan.visibility import GRAZE_TOLERANCE_M
 
@@ -59,6 +59,7 @@ __all__ = [
     "MAX_EXTENT_M",
     "LosCurves",
     "environment",
+    "itu_p1410_footprints",
     "itu_p1410_city",
     "street_receivers",
     "stratified_azimuths_deg",
@@ -203,14 +204,14 @@ def _check_seed(seed: int) -> int:
     return int(seed)
 
 
-def itu_p1410_city(
+def itu_p1410_footprints(
     environment_name: str | BuiltUpEnvironment,
     *,
     extent_m: float = 1000.0,
     seed: int = 0,
     origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
-) -> City:
-    """A seeded synthetic city of an ITU-R P.1410 environment.
+) -> FootprintSet:
+    """The buildings of a seeded ITU-R P.1410 city, not yet extruded.
 
     A square of ``n x n`` cells of side ``pitch = 1000 / sqrt(beta)`` m, ``n =
     round(extent_m / pitch)``, centred on the frame origin; each cell holds one square
@@ -228,21 +229,21 @@ def itu_p1410_city(
     extent_m : float
         Side of the square area [m]; the model side is ``n pitch``, within half a pitch of it.
     seed : int
-        Seed of the height draw (>= 0); the same seed gives the same city.
+        Seed of the height draw (>= 0); the same seed gives the same buildings.
     origin_lla : (3,) float
         Frame origin: latitude [deg], longitude [deg], height [m] (default
         :data:`DEFAULT_ORIGIN_LLA`).
 
     Returns
     -------
-    City
-        A prismatic 2.5D city on flat ground (every base 0 m), ``n^2`` buildings.
+    FootprintSet
+        ``n^2`` square footprints on flat ground (every base 0 m) with their heights.
 
     Raises
     ------
     CityError
-        Unknown environment, an extent outside one pitch ... :data:`MAX_EXTENT_M`, a negative
-        or non-integer seed, or a bad origin.
+        Unknown environment, an extent outside one pitch ... :data:`MAX_EXTENT_M`, or a
+        negative or non-integer seed.
     """
     env = environment(environment_name)
     extent = _check_extent(extent_m, env)
@@ -253,10 +254,8 @@ def itu_p1410_city(
     lo = -0.5 * side + 0.5 * (pitch - width) + pitch * np.arange(n)
     x0, y0 = np.meshgrid(lo, lo)  # row-major: rows south to north, west to east in a row
     x0, y0 = x0.reshape(-1), y0.reshape(-1)
-    footprints = shapely.box(x0, y0, x0 + width, y0 + width)
     rng = np.random.default_rng(seed)
     heights = np.maximum(rng.rayleigh(scale=env.gamma_m, size=n * n), MIN_BUILDING_HEIGHT_M)
-    source = f"itu-p1410:{env.name} (seed {seed}, {n}x{n} buildings, {side:.1f} m square)"
     report = LoadReport(
         loaded=n * n,
         notes=(
@@ -264,8 +263,51 @@ def itu_p1410_city(
             f"W={width:.2f} m, S={env.street_width_m:.2f} m",
         ),
     )
-    return City.from_footprints(
-        list(footprints), heights, origin_lla, source=source, load_report=report
+    return FootprintSet(
+        footprints_enu_m=list(shapely.box(x0, y0, x0 + width, y0 + width)),
+        heights_m=heights,
+        base_m=np.zeros(n * n),
+        origin_lla=np.asarray(origin_lla, dtype=np.float64),
+        source=f"itu-p1410:{env.name} (seed {seed}, {n}x{n} buildings, {side:.1f} m square)",
+        load_report=report,
+    )
+
+
+def itu_p1410_city(
+    environment_name: str | BuiltUpEnvironment,
+    *,
+    extent_m: float = 1000.0,
+    seed: int = 0,
+    origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
+) -> City:
+    """A seeded synthetic city of an ITU-R P.1410 environment.
+
+    The buildings of :func:`itu_p1410_footprints`, extruded by
+    :meth:`hapsplan.city.City.from_footprint_set` (the path of every 2.5D loader).
+
+    Parameters
+    ----------
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+    extent_m : float
+        Side of the square area [m] (see :func:`itu_p1410_footprints`).
+    seed : int
+        Seed of the height draw (>= 0); the same seed gives the same city.
+    origin_lla : (3,) float
+        Frame origin: latitude [deg], longitude [deg], height [m].
+
+    Returns
+    -------
+    City
+        A prismatic 2.5D city on flat ground, ``n^2`` buildings.
+
+    Raises
+    ------
+    CityError
+        Unknown environment, bad extent or seed (one sentence), or a bad origin.
+    """
+    return City.from_footprint_set(
+        itu_p1410_footprints(environment_name, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
     )
 
 
