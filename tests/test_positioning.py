@@ -156,6 +156,38 @@ def test_ml_approaches_the_bound_as_links_are_added():
     assert ml_many < 0.75 * wls_many
 
 
+def test_ml_is_the_largest_maximum_of_the_exact_likelihood():
+    rx, src, _, idx = _geometry(6, 10, seed=13, nlos_share=0.7)
+    table = positioning.LinkModelTable.from_models(MODELS)
+    n = 300
+    eps = positioning.draw_errors(MODELS, idx, np.random.default_rng(14), n)
+    rho = np.linalg.norm(src - rx[:, None], axis=-1)[None] + eps
+    pos, clock, loglik = positioning.solve_ml_multistart(rho, src, idx, table, rx)
+    # the likelihood and its score from hapsplan.errors, at the solution
+    diff = src[None] - pos[..., None, :]
+    dist = np.linalg.norm(diff, axis=-1)
+    r = rho - dist - clock
+    nlos = idx == 1
+    log_pdf = np.where(nlos, SAT.nlos.log_pdf(r), SAT.los.as_mixture().log_pdf(r))
+    np.testing.assert_allclose(loglik, log_pdf.sum(axis=-1), rtol=1e-12)
+    score = np.where(nlos, SAT.nlos.score(r), SAT.los.as_mixture().score(r))
+    grad_pos = np.einsum("trl,trli->tri", score, diff / dist[..., None])
+    grad = np.sqrt(np.sum(grad_pos**2, axis=-1) + score.sum(axis=-1) ** 2)
+    rel = grad / np.sqrt(np.sum(score**2, axis=-1))
+    assert np.quantile(rel, 0.99) < 1e-5 and rel.max() < 1e-3  # stationary
+    # a maximum no worse than the best of 10 more starts scattered around the WLS fix
+    wls = positioning.solve_wls(
+        rho, src, idx >= 0, 1 / table.variance_m2[idx], table.mean_m[idx], rx
+    )
+    rng = np.random.default_rng(15)
+    starts = [(wls[0] + rng.normal(0.0, 40.0, wls[0].shape), wls[1]) for _ in range(10)]
+    _, _, best = positioning.solve_ml(rho, src, idx, table, [*starts, (pos, clock)])
+    assert np.mean(loglik < best - 1e-6) < 0.005
+    # one start is not enough: it misses the largest maximum in about 1 % of the fixes
+    _, _, single = positioning.solve_ml(rho, src, idx, table, [wls])
+    assert np.mean(single < best - 1e-6) > 0.005
+
+
 def test_unobservable_receivers_and_bad_arguments():
     rx, src, u, idx = _geometry(3, 6, seed=11)
     idx[0, 2:] = -1  # receiver 0 keeps two links

@@ -37,6 +37,7 @@ __all__ = [
     "draw_errors",
     "solve_wls",
     "solve_ml",
+    "solve_ml_multistart",
     "simulate_positioning",
     "ESTIMATORS",
 ]
@@ -413,7 +414,7 @@ def solve_ml(
     starts_m: Sequence[tuple[ArrayLike, ArrayLike]],
     system_index: ArrayLike | None = None,
     iterations: int = ML_ITERATIONS,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Maximum likelihood on the exact mixture likelihood by EM, best of several starts.
 
     Each iteration computes every link's component responsibilities ``gamma_kj`` at the
@@ -443,8 +444,10 @@ def solve_ml(
     -------
     position_m : (T, R, 3) float
         The solution of largest likelihood.
+    clock_m : (T, R, S) float
+        Its clocks [m].
     loglik : (T, R) float
-        Its log-likelihood.
+        Its log-likelihood ``sum_k log p_k(r_k)`` (``-inf`` where no start converged).
     """
     rho = np.asarray(rho_m, dtype=float)
     n_trials, n_rx, n_links = rho.shape
@@ -460,6 +463,7 @@ def solve_ml(
     ok_b, sys_b, idx_b = ok[rx_of_b], sys_idx[rx_of_b], np.where(ok, idx, 0)[rx_of_b]
     rho_b = rho.reshape(n_b, n_links).T[:, None, :]  # (L, 1, B)
     best = np.full((n_b, 3), np.nan)
+    best_clock = np.full((n_b, n_sys), np.nan)
     best_ll = np.full(n_b, -np.inf)
     with np.errstate(invalid="ignore", divide="ignore"):
         for start_pos, start_clock in starts_m:
@@ -501,7 +505,76 @@ def solve_ml(
             better = ll > best_ll
             best_ll = np.where(better, ll, best_ll)
             best = np.where(better[:, None], pos_all, best)
-    return best.reshape(n_trials, n_rx, 3), best_ll.reshape(n_trials, n_rx)
+            best_clock = np.where(better[:, None], clock_all, best_clock)
+    return (
+        best.reshape(n_trials, n_rx, 3),
+        best_clock.reshape(n_trials, n_rx, n_sys),
+        best_ll.reshape(n_trials, n_rx),
+    )
+
+
+def solve_ml_multistart(
+    rho_m: ArrayLike,
+    sources_m: ArrayLike,
+    model_index: ArrayLike,
+    table: LinkModelTable,
+    start_m: ArrayLike,
+    system_index: ArrayLike | None = None,
+    iterations: int = ML_ITERATIONS,
+    wls_solution: tuple[ArrayLike, ArrayLike] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The ML estimator of :func:`simulate_positioning`: :func:`solve_ml` from its starts.
+
+    The starts are the mean-corrected WLS solution and, for mixtures, one weighted least
+    squares per component ``j`` that assumes every link drawn from its ``j``-th component
+    (offset ``mu_j``, weight ``1 / sigma_j^2``; a model with fewer components uses its last),
+    all from ``start_m``.
+
+    Parameters
+    ----------
+    rho_m : (T, R, L) float
+        Pseudoranges [m].
+    sources_m : (R, L, 3) float
+        Source positions [m].
+    model_index : (R, L) int
+        Row of ``table`` of each link, ``-1`` for unused links.
+    table : LinkModelTable
+        The error models.
+    start_m : (R, 3) or (T, R, 3) float
+        Where the least-squares starts begin [m].
+    system_index : (R, L) int, optional
+        System (clock) of each link (default: one clock).
+    iterations : int
+        EM iterations per start.
+    wls_solution : (position, clock), optional
+        The mean-corrected WLS solution if already computed (:func:`solve_wls`).
+
+    Returns
+    -------
+    position_m, clock_m, loglik
+        As :func:`solve_ml`.
+    """
+    idx = np.asarray(model_index)
+    ok = idx >= 0
+    idx0 = np.where(ok, idx, 0)
+    if wls_solution is None:
+        wls_solution = solve_wls(
+            rho_m,
+            sources_m,
+            ok,
+            1.0 / table.variance_m2[idx0],
+            table.mean_m[idx0],
+            start_m,
+            system_index,
+        )
+    starts = [wls_solution]
+    n_comp = np.sum(np.isfinite(table.log_weights), axis=1)[idx0]  # (R, L)
+    for j in range(table.means_m.shape[1] if n_comp.max() > 1 else 0):
+        jj = np.minimum(j, n_comp - 1)[..., None]
+        sigma = np.take_along_axis(table.sigmas_m[idx0], jj, -1)[..., 0]
+        mu = np.take_along_axis(table.means_m[idx0], jj, -1)[..., 0]
+        starts.append(solve_wls(rho_m, sources_m, ok, sigma**-2, mu, start_m, system_index))
+    return solve_ml(rho_m, sources_m, idx, table, starts, system_index, iterations)
 
 
 def simulate_positioning(
@@ -602,15 +675,9 @@ def simulate_positioning(
     if "wls" in estimators or "ml" in estimators:
         wls_pos, wls_clock = solve_wls(rho, src, ok, inv_var, mean, start, sys_idx)
     if "ml" in estimators:
-        n_comp = table.means_m.shape[1]
-        starts = [(wls_pos, wls_clock)]
-        if n_comp > 1:
-            for j in range(n_comp):
-                jj = np.minimum(j, np.sum(np.isfinite(table.log_weights), axis=1) - 1)[idx0]
-                w_j = 1.0 / np.take_along_axis(table.sigmas_m[idx0], jj[..., None], -1)[..., 0]
-                mu_j = np.take_along_axis(table.means_m[idx0], jj[..., None], -1)[..., 0]
-                starts.append(solve_wls(rho, src, ok, w_j**2, mu_j, start, sys_idx))
-        ml_pos, _ = solve_ml(rho, src, np.where(ok, idx, -1), table, starts, sys_idx, ml_iterations)
+        ml_pos, _, _ = solve_ml_multistart(
+            rho, src, idx, table, start, sys_idx, ml_iterations, (wls_pos, wls_clock)
+        )
         out["ml"] = EstimatorStats.from_errors(ml_pos - rx, observable)
     if "wls" in estimators:
         out["wls"] = EstimatorStats.from_errors(wls_pos - rx, observable)
