@@ -92,7 +92,8 @@ def test_same_seed_gives_the_same_summary(tmp_path, reference):
 
 def test_run_folder_contents_are_readable_and_complete(reference):
     names = {p.name for p in reference.iterdir()}
-    assert names == {"config.toml", CHECKPOINT, HISTORY, SUMMARY}  # no temporary files
+    plans = {rundir.PLAN_GEOJSON, rundir.PLAN_KML}
+    assert names == {"config.toml", CHECKPOINT, HISTORY, SUMMARY, *plans}  # no temporary files
     mask = os.umask(0)
     os.umask(mask)
     for path in reference.iterdir():

@@ -17,10 +17,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hapsplan import __version__
+from hapsplan._format import number_text
 from hapsplan.config import RunConfig, load_config, parse_config, to_commented_toml
 from hapsplan.validate import check_haps_in_region, position_problem
 
 EXIT_BAD_INPUT = 2
+_n = number_text  # every number printed goes through it: no "-0.0", inf "unbounded"
 
 
 def _haps_arg(text: str) -> tuple[float, float, float]:
@@ -92,23 +94,24 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         f"orbits         {result['orbits']}  systems {', '.join(result['constellation'])}",
         f"receivers      {result['receivers']}  ({result['receivers_source']})",
         f"ROI            {_roi_text(result['roi_lla'], evaluation.roi_area_m2)}",
-        f"region centre  {lat:.6f} deg, {lon:.6f} deg, {h:.1f} m",
+        f"region centre  {_n(lat, 6)} deg, {_n(lon, 6)} deg, {_n(h, 1)} m",
         f"mask           {result['elevation_mask_deg']:g} deg",
         f"satellites     {len(result['satellites'])} above the mask from the region centre:",
     ]
     lines += [
-        f"  {s['name']:<28} az {s['az_deg']:6.1f} deg  el {s['el_deg']:5.1f} deg"
+        f"  {s['name']:<28} az {_n(s['az_deg'], 1):>6} deg  el {_n(s['el_deg'], 1):>5} deg"
         for s in result["satellites"]
     ]
     lines += [
-        f"LOS share      {100 * result['los_share']:.1f} % of {result['satellite_links']} "
+        f"LOS share      {_n(100 * result['los_share'], 1)} % of {result['satellite_links']} "
         "receiver-satellite links above the mask",
-        f"satellite-only mean 3D CRLB  {result['satellite_only_mean_crlb_m']:.2f} m"
+        f"satellite-only mean 3D CRLB  {_n(result['satellite_only_mean_crlb_m'], 2, ' m')}"
         f"  ({result['satellite_only_unobservable_receivers']} receivers unobservable)",
     ]
     if args.haps:
         lines.append(
-            f"with {len(args.haps)} HAPS mean 3D CRLB  {result['with_haps_mean_crlb_m']:.2f} m"
+            f"with {len(args.haps)} HAPS mean 3D CRLB  "
+            f"{_n(result['with_haps_mean_crlb_m'], 2, ' m')}"
             f"  ({result['with_haps_unobservable_receivers']} receivers unobservable)"
         )
     print("\n".join(lines))
@@ -118,8 +121,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _roi_text(roi_lla, area_m2: float | None) -> str:
     if not roi_lla:
         return "not recorded"
-    corners = ", ".join(f"({lat:.5f}, {lon:.5f})" for lat, lon in roi_lla)
-    return f"{len(roi_lla)} vertices, {area_m2 / 1e4:.2f} ha: {corners}"
+    corners = ", ".join(f"({_n(lat, 5)}, {_n(lon, 5)})" for lat, lon in roi_lla)
+    return f"{len(roi_lla)} vertices, {_n(area_m2 / 1e4, 2)} ha: {corners}"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -171,6 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="regenerate figures and report.html of a finished run")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("export", help="write the plan of a finished run as GeoJSON or KML")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    p.add_argument("--format", required=True, choices=["geojson", "kml"], dest="fmt")
+    p.add_argument("--out", type=Path, metavar="FILE", help="default: RUN_DIR/plan.<format>")
+    p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("compare", help="compare the optimiser with baselines on equal budgets")
     p.add_argument("--config", type=Path, help="TOML configuration (default: Wall Street)")
@@ -253,11 +262,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if progress is not None:
             progress.close()
     best = summary["best"]
-    print(
-        f"{summary['outcome']}: mean 3D CRLB {best['mean_crlb_m']:.2f} m with {best['count']} "
-        f"HAPS (satellite-only {summary['satellite_only_mean_crlb_m']:.2f} m); "
-        f"results in {summary['run_dir']}"
+    with_haps = (
+        f"mean 3D CRLB {number_text(best['mean_crlb_m'], 2, ' m')} with {best['count']} HAPS"
     )
+    satellites = number_text(summary["satellite_only_mean_crlb_m"], 2, " m")
+    if summary["outcome"].startswith("satellites alone"):
+        # the outcome states the satellite-only bound; the best plan per count is still there
+        print(f"{summary['outcome']}; best found {with_haps}; results in {summary['run_dir']}")
+    else:
+        print(
+            f"{summary['outcome']}: {with_haps} (satellite-only {satellites}); "
+            f"results in {summary['run_dir']}"
+        )
     return 0
 
 
@@ -266,6 +282,14 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     written = report.regenerate(args.run_dir)
     print(f"wrote {len(written)} files to {args.run_dir}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from hapsplan import export  # rebuilds the scenario: imported when the command runs
+
+    path = export.export_run(args.run_dir, args.fmt, args.out)
+    print(f"wrote {path}")
     return 0
 
 

@@ -10,6 +10,8 @@ A run folder written by :func:`hapsplan.runner.run_experiment` holds
 ``fig_*.png|pdf``     the figures of :data:`FIGURES` (:mod:`hapsplan.report`)
 ``report.html``       the self-contained report
 ``view3d.html``       the interactive 3D view
+``plan.geojson``      the plan for GIS tools (RFC 7946; :mod:`hapsplan.export`)
+``plan.kml``          the plan for virtual globes (KML 2.2; :mod:`hapsplan.export`)
 ====================  ==================================================================
 
 This module writes and reads those files; :mod:`hapsplan.runner` and
@@ -44,6 +46,8 @@ __all__ = [
     "CONFIG",
     "REPORT",
     "VIEW3D",
+    "PLAN_GEOJSON",
+    "PLAN_KML",
     "FIGURES",
     "atomic_write_bytes",
     "atomic_write_text",
@@ -63,6 +67,8 @@ HISTORY = "history.csv"
 CONFIG = "config.toml"
 REPORT = "report.html"
 VIEW3D = "view3d.html"
+PLAN_GEOJSON = "plan.geojson"
+PLAN_KML = "plan.kml"
 
 #: Figure files a run writes (stem -> what it shows); each as ``<stem>.png`` and
 #: ``<stem>.pdf``; ``fig_crlb_over_time`` only with several epochs.

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from hapsplan import __version__, report
+from hapsplan import __version__, export, report
 from hapsplan.config import RunConfig, to_commented_toml
 from hapsplan.rundir import (
     CHECKPOINT,
@@ -269,6 +269,7 @@ def run_experiment(
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
         if config.output.figures or config.output.report:
             report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
+        export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
     except KeyboardInterrupt:
@@ -303,6 +304,10 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
         }
     epochs = [e.isoformat().replace("+00:00", "Z") for e in scenario.epochs_utc]
     best_crlb = scenario.crlb_m(best_lla)
+    # on the objective's footing: over several epochs, time_aggregate of per-epoch means
+    satellite_only_mean = float(scenario.mean_crlb_m(np.zeros((1, 0, 3)))[0])
+    threshold = config.optimizer.threshold_m
+    satellites_suffice = satellite_only_mean <= threshold
     summary = {
         "hapsplan_version": __version__,
         "best": {
@@ -313,13 +318,15 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
             "receivers": receiver_statistics(best_crlb),
         },
         "outcome": (
-            f"{result.best_count} HAPS meet the {config.optimizer.threshold_m:g} m threshold"
+            f"satellites alone meet τ ({satellite_only_mean:.2f} m ≤ {threshold:g} m); "
+            "no HAPS needed"
+            if satellites_suffice
+            else f"{result.best_count} HAPS meet the {config.optimizer.threshold_m:g} m threshold"
             if result.best_feasible
             else f"no HAPS count up to {config.haps.count_max} meets the "
             f"{config.optimizer.threshold_m:g} m threshold; the best mean 3D CRLB found is reported"
         ),
-        # on the objective's footing: over several epochs, time_aggregate of per-epoch means
-        "satellite_only_mean_crlb_m": float(scenario.mean_crlb_m(np.zeros((1, 0, 3)))[0]),
+        "satellite_only_mean_crlb_m": satellite_only_mean,
         "satellite_only": receiver_statistics(satellite_only),
         "lowest_mean_crlb_m_by_count": {
             str(k): float(v) for k, v in sorted(result.lowest_f1_by_count.items())
