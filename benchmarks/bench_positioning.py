@@ -7,11 +7,15 @@ Rows:
 
 * ``ml``, ``wls``, ``naive``: :func:`hapsplan.positioning.simulate_positioning` with that one
   estimator (``ml`` includes the least-squares fits it starts from), error draws included;
-* baseline: the same mean-corrected WLS, Gauss-Newton with one ``numpy.linalg.lstsq`` per
-  receiver-trial and iteration in a Python loop, on a subset of the same draws; the ``ratio``
-  column is the speed-up of each estimator over it, measured alternately in the same process.
+* baselines, on a subset of the same draws, in a Python loop over receiver-trials: for ``wls``
+  and ``naive`` the mean-corrected WLS by Gauss-Newton with one ``numpy.linalg.lstsq`` per
+  receiver-trial and iteration; for ``ml`` ``scipy.optimize.minimize`` (BFGS) of the exact
+  negative log-likelihood per receiver-trial from the mean-corrected WLS fix. The ``ratio``
+  column is the speed-up of each estimator over its baseline, measured alternately in the
+  same process.
 
-The vectorised WLS is checked to agree with the loop to 1e-6 m before timing.
+Before timing, the vectorised WLS is checked to agree with the loop to 1e-6 m, and the
+vectorised ML likelihood to be at least the BFGS one (to 1e-6) in 99 % of the fixes.
 """
 
 from __future__ import annotations
@@ -59,6 +63,27 @@ def lstsq_loop(rho, src, rx, weight, offset, iterations):
     return out
 
 
+def bfgs_loop(rho, src, idx, models, wls_pos, wls_clock):
+    """Per receiver-trial BFGS of the exact negative log-likelihood; the likelihoods."""
+    from scipy.optimize import minimize
+
+    n_trials, n_rx, _ = rho.shape
+    mixtures = [m.as_mixture() if hasattr(m, "as_mixture") else m for m in models]
+    out = np.empty((n_trials, n_rx))
+    for t in range(n_trials):
+        for r in range(n_rx):
+            nlos = idx[r] == 1
+
+            def nll(x, t=t, r=r, nlos=nlos):
+                res = rho[t, r] - np.linalg.norm(src[r] - x[:3], axis=1) - x[3]
+                lp = np.where(nlos, mixtures[1].log_pdf(res), mixtures[0].log_pdf(res))
+                return -float(lp.sum())
+
+            x0 = np.append(wls_pos[t, r], wls_clock[t, r, 0])
+            out[t, r] = -minimize(nll, x0, method="BFGS", options={"gtol": 1e-8}).fun
+    return out
+
+
 def run(quick: bool = False) -> list[dict]:
     from hapsplan import positioning
 
@@ -77,8 +102,21 @@ def run(quick: bool = False) -> list[dict]:
     diff = float(np.max(np.abs(ours - ref)))
     assert diff < 1e-6, diff
 
+    n_bfgs = 5  # trials of the ML baseline loop (all receivers)
+    wls_clock = positioning.solve_wls(
+        rho[:n_bfgs], src, np.ones(idx.shape, bool), weight, offset, rx
+    )[1]
+    ml_table = positioning.LinkModelTable.from_models(models)
+    _, _, ml_ll = positioning.solve_ml_multistart(rho[:n_bfgs], src, idx, ml_table, rx)
+    bfgs_ll = bfgs_loop(rho[:n_bfgs], src, idx, models, ours[:n_bfgs], wls_clock)
+    ml_not_worse = float(np.mean(ml_ll >= bfgs_ll - 1e-6))
+    assert ml_not_worse >= 0.99, ml_not_worse
+
     def baseline():
         lstsq_loop(rho, src, rx, weight, offset, positioning.GN_ITERATIONS)
+
+    def ml_baseline():
+        bfgs_loop(rho[:n_bfgs], src, idx, models, ours[:n_bfgs], wls_clock)
 
     rows = []
     for est in positioning.ESTIMATORS:
@@ -88,9 +126,10 @@ def run(quick: bool = False) -> list[dict]:
                 rx, src, idx, models, np.random.default_rng(2), n_trials, estimators=(est,)
             )
 
-        t_ours, t_base = best_of_pair(ours_fn, baseline, repeat)
+        is_ml = est == "ml"
+        t_ours, t_base = best_of_pair(ours_fn, ml_baseline if is_ml else baseline, repeat)
         rate = n_trials * len(rx) / t_ours
-        base_rate = n_loop * len(rx) / t_base
+        base_rate = (n_bfgs if is_ml else n_loop) * len(rx) / t_base
         rows.append(
             {
                 "estimator": est,
@@ -98,9 +137,10 @@ def run(quick: bool = False) -> list[dict]:
                 "trials": n_trials,
                 "links": idx.shape[1],
                 "hapsplan_rx_trials_s": rate,
-                "lstsq_loop_rx_trials_s": base_rate,
+                "baseline": "scipy BFGS loop" if is_ml else "lstsq GN loop",
+                "baseline_rx_trials_s": base_rate,
                 "ratio": rate / base_rate,
-                "max_diff_wls_m": diff,
+                "check": f"ll >= BFGS in {ml_not_worse:.1%}" if is_ml else f"max diff {diff:.1e} m",
             }
         )
     return rows
@@ -108,7 +148,9 @@ def run(quick: bool = False) -> list[dict]:
 
 def main(quick: bool = False) -> list[dict]:
     rows = run(quick)
-    print("\n## Positioning Monte-Carlo: receiver-trials/s (ratio = speed-up over lstsq loop)\n")
+    print(
+        "\n## Positioning Monte-Carlo: receiver-trials/s (ratio = speed-up over a per-fix loop)\n"
+    )
     print(table(rows))
     write_csv("positioning", rows)
     return rows

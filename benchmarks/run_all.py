@@ -6,7 +6,7 @@ Usage::
     python benchmarks/run_all.py --quick    # fewer repetitions and sizes (about 1 minute)
     python benchmarks/run_all.py --only los,crlb
 
-Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling`` (see each
+Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling``, ``positioning`` (see each
 ``bench_*.py``). Every benchmark prints its table; the headline figures are collected in
 ``results/summary.md`` (the table the main README quotes), next to one CSV per benchmark and
 ``results/scaling.png``.
@@ -25,10 +25,11 @@ import bench_crlb  # noqa: E402
 import bench_full_run  # noqa: E402
 import bench_los  # noqa: E402
 import bench_optimizer  # noqa: E402
+import bench_positioning  # noqa: E402
 import bench_scaling  # noqa: E402
 from _util import RESULTS_DIR, fmt, machine, table  # noqa: E402
 
-BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling")
+BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling", "positioning")
 
 
 def summary_rows(results: dict) -> list[dict]:
@@ -50,6 +51,16 @@ def summary_rows(results: dict) -> list[dict]:
                 "benchmark": f"CRLB {r['stage']}, {r['links']} links",
                 "hapsplan": f"{r['hapsplan_Mevals_s']:.2f} M receiver-evals/s",
                 "baseline": f"numpy.linalg.inv {r['numpy_inv_Mevals_s']:.2f} M/s",
+                "ratio": fmt(r["ratio"]),
+                "goal": "> 1",
+            }
+        )
+    for r in results.get("positioning", []):
+        rows.append(
+            {
+                "benchmark": f"positioning Monte-Carlo, {r['estimator']}, {r['links']} links",
+                "hapsplan": f"{r['hapsplan_rx_trials_s']:,.0f} receiver-trials/s",
+                "baseline": f"{r['baseline']} {r['baseline_rx_trials_s']:,.1f}/s",
                 "ratio": fmt(r["ratio"]),
                 "goal": "> 1",
             }
@@ -147,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         "optimizer": bench_optimizer,
         "full_run": bench_full_run,
         "scaling": bench_scaling,
+        "positioning": bench_positioning,
     }
     t0 = time.perf_counter()
     results = {name: modules[name].main(args.quick) for name in chosen}
