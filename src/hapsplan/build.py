@@ -11,6 +11,8 @@ the physics modules, so the data-model layer has no cycle (``docs/design.md``, "
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from hapsplan import orbits, receivers
 from hapsplan.city import City
 from hapsplan.config import (
+    ITU_P1410_PREFIX,
     CityConfig,
     ConfigError,
     ErrorModelConfig,
@@ -32,6 +35,7 @@ from hapsplan.errors import Gaussian, GaussianMixture, LinkErrorModels
 from hapsplan.region import HapsRegion
 
 __all__ = [
+    "city_format",
     "error_model",
     "haps_region",
     "link_error_models",
@@ -49,7 +53,10 @@ def load_city(cc: CityConfig) -> City:
     Parameters
     ----------
     cc : CityConfig
-        The ``[city]`` section; no ``source`` means the embedded Wall Street model.
+        The ``[city]`` section; no ``source`` means the embedded Wall Street model, and
+        ``"itu-p1410:<environment>"`` a seeded synthetic city
+        (:meth:`hapsplan.city.City.itu_p1410` with ``seed``, ``extent_m`` and ``origin_lla``
+        when given).
 
     Returns
     -------
@@ -62,15 +69,13 @@ def load_city(cc: CityConfig) -> City:
     """
     if cc.source is None:
         return City.wall_street()
-    fmt = cc.format
-    if fmt == "auto":
-        suffix = cc.source.suffix.lower()
-        fmt = {
-            ".geojson": "geojson",
-            ".json": "geojson",
-            ".osm": "osm",
-            ".xml": "mitsuba",
-        }.get(suffix, "mesh")
+    if isinstance(cc.source, str):  # "itu-p1410:<environment>", checked by the schema
+        given = {"seed": cc.seed, "extent_m": cc.extent_m, "origin_lla": cc.origin_lla}
+        return City.itu_p1410(
+            cc.source.removeprefix(ITU_P1410_PREFIX),
+            **{key: value for key, value in given.items() if value is not None},
+        )
+    fmt = cc.format if cc.format != "auto" else city_format(cc.source)
     origin = None if cc.origin_lla is None else list(cc.origin_lla)
     if fmt == "geojson":
         return City.from_geojson(
@@ -87,6 +92,54 @@ def load_city(cc: CityConfig) -> City:
     if fmt == "mitsuba":
         return City.from_mitsuba(cc.source, origin)
     return City.from_mesh(cc.source, origin)
+
+
+#: City file suffixes and the format each means (``city.format = "auto"``).
+CITY_SUFFIXES = {".geojson": "geojson", ".json": "geojson", ".osm": "osm", ".xml": "mitsuba"}
+#: Mesh suffixes trimesh reads.
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".dxf")
+_ACCEPTED = (
+    "GeoJSON (.geojson, .json), OpenStreetMap XML (.osm), a Mitsuba scene (.xml) or a mesh "
+    f"({', '.join(MESH_SUFFIXES)})"
+)
+
+
+def city_format(path: Path) -> str:
+    """The format of a city file for ``city.format = "auto"``: by suffix, else by content.
+
+    A known suffix (:data:`CITY_SUFFIXES`, :data:`MESH_SUFFIXES`) decides. A file with any
+    other suffix is recognised by its first bytes: a JSON object whose ``type`` is
+    ``FeatureCollection`` or ``Feature`` is GeoJSON, XML with an ``<osm`` root is
+    OpenStreetMap, with a ``<scene`` root a Mitsuba scene.
+
+    Raises
+    ------
+    ConfigError
+        When neither suffix nor content names a format; the sentence lists the accepted
+        types.
+    """
+    suffix = path.suffix.lower()
+    if suffix in CITY_SUFFIXES:
+        return CITY_SUFFIXES[suffix]
+    if suffix in MESH_SUFFIXES:
+        return "mesh"
+    try:
+        with Path(path).open("rb") as fh:
+            head = fh.read(4096).decode("utf-8", errors="replace").lstrip("\ufeff \t\r\n")
+    except OSError as exc:
+        raise ConfigError(f"city file {path} cannot be read ({exc.strerror}).") from None
+    if head.startswith("{") and re.search(r'"type"\s*:\s*"(FeatureCollection|Feature)"', head):
+        return "geojson"
+    if head.startswith("<"):
+        root = re.search(r"<(?![?!])([A-Za-z_][\w.-]*)", head)
+        if root and root.group(1) == "osm":
+            return "osm"
+        if root and root.group(1) == "scene":
+            return "mitsuba"
+    raise ConfigError(
+        f"city file {path} is of no type hapsplan reads: the accepted types are {_ACCEPTED}; "
+        "set city.format if the suffix misleads."
+    )
 
 
 def load_orbits(oc: OrbitsConfig) -> orbits.Constellation:
