@@ -31,6 +31,9 @@ from pydantic import (
 
 __all__ = [
     "ConfigError",
+    "ITU_P1410_PREFIX",
+    "ITU_P1410_ENVIRONMENTS",
+    "is_synthetic_city",
     "CityConfig",
     "ReceiversConfig",
     "OrbitsConfig",
@@ -57,6 +60,32 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
+#: ``[city] source`` of a seeded ITU-R P.1410 synthetic city: this prefix and an environment.
+ITU_P1410_PREFIX = "itu-p1410:"
+#: The environments of ``hapsplan.city.itu_p1410.ENVIRONMENTS`` (the schema imports no other
+#: hapsplan module; a test keeps the two lists equal).
+ITU_P1410_ENVIRONMENTS = ("suburban", "urban", "dense-urban", "high-rise-urban")
+
+
+def is_synthetic_city(source: object) -> bool:
+    """Whether a ``[city] source`` value names an ITU-R P.1410 synthetic city, not a file."""
+    return isinstance(source, str) and source.startswith(ITU_P1410_PREFIX)
+
+
+def _city_source(value: Path | str | None) -> Path | str | None:
+    """A city file (which must exist) as a Path, or ``"itu-p1410:<environment>"`` as text."""
+    if value is None or not is_synthetic_city(str(value)):
+        return _existing_path(value)
+    value = str(value)
+    name = value.removeprefix(ITU_P1410_PREFIX)
+    if name not in ITU_P1410_ENVIRONMENTS:
+        raise ValueError(
+            f"unknown ITU-R P.1410 environment {name!r}; choose one of "
+            + ", ".join(f"{ITU_P1410_PREFIX}{e}" for e in ITU_P1410_ENVIRONMENTS)
+        )
+    return value
+
+
 def _existing_path(value: Path | None) -> Path | None:
     if value is not None and not Path(value).expanduser().exists():
         raise ValueError(f"file {value} does not exist")
@@ -73,8 +102,25 @@ GroundHeight = Annotated[float, Field(ge=-500.0, le=9_000.0, allow_inf_nan=False
 class CityConfig(_Section):
     """The 3D city model and the region of interest."""
 
-    source: Path | None = Field(
-        None, description="City file; empty = the embedded Wall Street model (NYC Open Data)."
+    source: Path | str | None = Field(
+        None,
+        description="City file, or 'itu-p1410:<environment>' for a seeded ITU-R P.1410 city "
+        "(suburban, urban, dense-urban, high-rise-urban); empty = the embedded Wall Street "
+        "model (NYC Open Data).",
+    )
+    seed: int | None = Field(
+        None,
+        ge=0,
+        description="Seed of an itu-p1410 city's building heights; empty = 0 (only with an "
+        "itu-p1410 source).",
+    )
+    extent_m: float | None = Field(
+        None,
+        gt=0.0,
+        le=20_000.0,
+        allow_inf_nan=False,
+        description="Side of an itu-p1410 city's square [m]; empty = 1000 m (only with an "
+        "itu-p1410 source).",
     )
     format: Literal["auto", "geojson", "osm", "mesh", "mitsuba"] = Field(
         "auto", description="File format; 'auto' infers it from the file suffix."
@@ -104,7 +150,18 @@ class CityConfig(_Section):
         150.0, ge=0.0, description="Least distance from the ROI to the model's edge [m]."
     )
 
-    _check_source = field_validator("source")(_existing_path)
+    _check_source = field_validator("source")(_city_source)
+
+    @model_validator(mode="after")
+    def _synthetic_keys(self):
+        if not is_synthetic_city(self.source):
+            given = [k for k in ("seed", "extent_m") if getattr(self, k) is not None]
+            if given:
+                raise ValueError(
+                    f"city.{given[0]} applies only to an itu-p1410 city source, not to "
+                    f"{self.source or 'the embedded Wall Street model'}"
+                )
+        return self
 
     @field_validator("roi_lla")
     @classmethod
@@ -435,7 +492,7 @@ def load_config(path: str | Path) -> RunConfig:
     def rebase(section: str, key: str) -> None:
         value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
         if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
-            data[section][key] = str(base / value)
+            data[section][key] = value if is_synthetic_city(value) else str(base / value)
 
     for section, key in (("city", "source"), ("receivers", "csv"), ("orbits", "path")):
         rebase(section, key)

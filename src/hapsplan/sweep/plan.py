@@ -16,7 +16,14 @@ from datetime import date, datetime
 from pathlib import Path
 from typing import Any
 
-from hapsplan.config import ConfigError, RunConfig, load_config, parse_config, read_toml
+from hapsplan.config import (
+    ConfigError,
+    RunConfig,
+    is_synthetic_city,
+    load_config,
+    parse_config,
+    read_toml,
+)
 
 __all__ = ["Sweep", "SweepRun", "load_sweep", "run_id"]
 
@@ -120,6 +127,8 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any, where: str) -> None:
 
 
 def _rebase(value: Any, base_dir: Path) -> Any:
+    if is_synthetic_city(value):  # "itu-p1410:<environment>" names no file
+        return value
     if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
         return str((base_dir / value).resolve())
     return value

@@ -35,14 +35,16 @@ _CITY_LOAD_FIELDS = frozenset(
         "ground_property",
         "height_units",
         "metres_per_level",
+        "seed",
+        "extent_m",
     }
 )
 _ORBITS_LOAD_FIELDS = frozenset({"source", "path", "systems"})
 
 
-def _file_token(path: Path | None) -> str | None:
+def _file_token(path: Path | str | None) -> str | None:
     """Identity of an input file's contents for the caches: path, size, modification time."""
-    if path is None:
+    if path is None or isinstance(path, str):  # no file, or an ITU-R P.1410 city (no file)
         return None
     st = Path(path).stat()
     return f"{Path(path).resolve()}|{st.st_size}|{st.st_mtime_ns}"
