@@ -17,7 +17,6 @@ module                        concept
 :mod:`.mitsuba`               Mitsuba 3 / Sionna RT scenes (:func:`load_mitsuba`)
 :mod:`.wall_street`           the embedded Lower Manhattan model (:func:`load_wall_street`)
 :mod:`.itu_p1410`             ITU-R P.1410 synthetic cities (:func:`load_itu_p1410`)
-:mod:`.itu_p1410`             ITU-R P.1410 synthetic cities (:func:`load_itu_p1410`)
 :mod:`.units`                 length tags (:func:`parse_length_m`)
 :mod:`.heights`               the height chain: tag, storeys, default (:class:`HeightRule`)
 :mod:`.lonlat`                lon/lat footprints: area test, to ENU
@@ -34,8 +33,6 @@ from hapsplan.city.errors import CityError
 from hapsplan.city.extrude import extrude_prisms
 from hapsplan.city.geojson import load_geojson
 from hapsplan.city.heights import DEFAULT_HEIGHT_M, DEFAULT_LEVELS_BY_TYPE, HeightRule
-from hapsplan.city.itu_p1410 import ENVIRONMENTS as ITU_P1410_ENVIRONMENTS
-from hapsplan.city.itu_p1410 import load_itu_p1410
 from hapsplan.city.itu_p1410 import ENVIRONMENTS as ITU_P1410_ENVIRONMENTS
 from hapsplan.city.itu_p1410 import load_itu_p1410
 from hapsplan.city.mesh import load_mesh
@@ -61,8 +58,6 @@ __all__ = [
     "load_mesh",
     "load_mitsuba",
     "load_wall_street",
-    "load_itu_p1410",
-    "ITU_P1410_ENVIRONMENTS",
     "load_itu_p1410",
     "ITU_P1410_ENVIRONMENTS",
     "METRES_PER_LEVEL_M",

@@ -37,7 +37,6 @@ from hapsplan.city.files import check_origin
 from hapsplan.city.geojson import load_geojson
 from hapsplan.city.heights import DEFAULT_HEIGHT_M, METRES_PER_LEVEL_M
 from hapsplan.city.itu_p1410 import DEFAULT_EXTENT_M, DEFAULT_ORIGIN_LLA, load_itu_p1410
-from hapsplan.city.itu_p1410 import DEFAULT_EXTENT_M, DEFAULT_ORIGIN_LLA, load_itu_p1410
 from hapsplan.city.mesh import load_mesh
 from hapsplan.city.mitsuba import load_mitsuba
 from hapsplan.city.osm import load_osm
@@ -353,46 +352,6 @@ class City:
         See :func:`hapsplan.city.wall_street.load_wall_street`.
         """
         return cls.from_footprint_set(load_wall_street(origin_lla))
-
-    @classmethod
-    def itu_p1410(
-        cls,
-        environment: str,
-        *,
-        extent_m: float = DEFAULT_EXTENT_M,
-        seed: int = 0,
-        origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
-    ) -> City:
-        """A seeded synthetic city of an ITU-R P.1410 built-up environment.
-
-        A regular grid of square buildings with Rayleigh heights, extruded from
-        :func:`hapsplan.city.itu_p1410.load_itu_p1410` (``docs/morphology.md``, Sec. 2).
-
-        Parameters
-        ----------
-        environment : str
-            ``"suburban"``, ``"urban"``, ``"dense-urban"`` or ``"high-rise-urban"``.
-        extent_m : float
-            Side of the square area [m] (1000 m by default).
-        seed : int
-            Seed of the building heights (>= 0); the same seed gives the same city.
-        origin_lla : (3,) float
-            Frame origin: latitude [deg], longitude [deg], height [m] (default: the Wall
-            Street region of :meth:`wall_street`, so the sky is the paper's).
-
-        Returns
-        -------
-        City
-            A prismatic city on flat ground.
-
-        Raises
-        ------
-        CityError
-            An unknown environment, extent, seed or origin, in one sentence.
-        """
-        return cls.from_footprint_set(
-            load_itu_p1410(environment, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
-        )
 
     @classmethod
     def itu_p1410(
