@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hapsplan import orbits, receivers
-from hapsplan.city import City
+from hapsplan.city import City, is_cityjson
 from hapsplan.config import (
     ITU_P1410_PREFIX,
     CityConfig,
@@ -84,9 +84,12 @@ def load_city(cc: CityConfig) -> City:
             height_property=cc.height_property,
             ground_property=cc.ground_property,
             units=cc.height_units,
+            **_height_rule(cc),
         )
     if fmt == "osm":
-        return City.from_osm(cc.source, origin, metres_per_level=cc.metres_per_level)
+        return City.from_osm(cc.source, origin, **_height_rule(cc))
+    if fmt == "cityjson":
+        return City.from_cityjson(cc.source, origin, crs=cc.crs)
     if origin is None:
         raise ConfigError(f"city.origin_lla is required for the {fmt} city {cc.source}.")
     if fmt == "mitsuba":
@@ -94,12 +97,22 @@ def load_city(cc: CityConfig) -> City:
     return City.from_mesh(cc.source, origin)
 
 
+def _height_rule(cc: CityConfig) -> dict[str, Any]:
+    """The height-chain arguments of the OSM and GeoJSON loaders (``docs/city.md``, s. 3)."""
+    return {
+        "metres_per_level": cc.metres_per_level,
+        "default_height_m": cc.default_height_m,
+        "levels_by_type": None if cc.default_height_by_type else {},
+    }
+
+
 #: City file suffixes and the format each means (``city.format = "auto"``).
 CITY_SUFFIXES = {".geojson": "geojson", ".json": "geojson", ".osm": "osm", ".xml": "mitsuba"}
 #: Mesh suffixes trimesh reads.
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".dxf")
 _ACCEPTED = (
-    "GeoJSON (.geojson, .json), OpenStreetMap XML (.osm), a Mitsuba scene (.xml) or a mesh "
+    "GeoJSON (.geojson, .json), CityJSON (.json, .city.json), OpenStreetMap XML (.osm), "
+    "a Mitsuba scene (.xml) or a mesh "
     f"({', '.join(MESH_SUFFIXES)})"
 )
 
@@ -107,10 +120,11 @@ _ACCEPTED = (
 def city_format(path: Path) -> str:
     """The format of a city file for ``city.format = "auto"``: by suffix, else by content.
 
-    A known suffix (:data:`CITY_SUFFIXES`, :data:`MESH_SUFFIXES`) decides. A file with any
+    A known suffix (:data:`CITY_SUFFIXES`, :data:`MESH_SUFFIXES`) decides, except that a
+    ``.json`` file whose first 4 kB say ``"type": "CityJSON"`` is CityJSON. A file with any
     other suffix is recognised by its first bytes: a JSON object whose ``type`` is
-    ``FeatureCollection`` or ``Feature`` is GeoJSON, XML with an ``<osm`` root is
-    OpenStreetMap, with a ``<scene`` root a Mitsuba scene.
+    ``FeatureCollection`` or ``Feature`` is GeoJSON, ``CityJSON`` is CityJSON, XML with an
+    ``<osm`` root is OpenStreetMap, with a ``<scene`` root a Mitsuba scene.
 
     Raises
     ------
@@ -119,6 +133,8 @@ def city_format(path: Path) -> str:
         types.
     """
     suffix = path.suffix.lower()
+    if suffix == ".json" and is_cityjson(path):
+        return "cityjson"
     if suffix in CITY_SUFFIXES:
         return CITY_SUFFIXES[suffix]
     if suffix in MESH_SUFFIXES:
@@ -130,6 +146,8 @@ def city_format(path: Path) -> str:
         raise ConfigError(f"city file {path} cannot be read ({exc.strerror}).") from None
     if head.startswith("{") and re.search(r'"type"\s*:\s*"(FeatureCollection|Feature)"', head):
         return "geojson"
+    if head.startswith("{") and is_cityjson(path):
+        return "cityjson"
     if head.startswith("<"):
         root = re.search(r"<(?![?!])([A-Za-z_][\w.-]*)", head)
         if root and root.group(1) == "osm":

@@ -89,6 +89,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     lat, lon, h = result["region_center_lla"]
     lines = [
         f"city           {result['city']}",
+        *_city_load_lines(result.get("city_load")),
         f"epoch (UTC)    {result['epoch_utc']}"
         + (f"  (+{len(result['epochs_utc']) - 1} more)" if len(result["epochs_utc"]) > 1 else ""),
         f"orbits         {result['orbits']}  systems {', '.join(result['constellation'])}",
@@ -116,6 +117,22 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     print("\n".join(lines))
     return 0
+
+
+def _city_load_lines(city_load: dict | None) -> list[str]:
+    """The load report as 'hapsplan evaluate' and 'hapsplan run' print it (one line, and
+    the warning line when too much of the city was assumed or skipped)."""
+    if not city_load:
+        return []
+    skipped = city_load["skipped"]
+    reasons = "; ".join(f"{n} {why}" for why, n in skipped.items())
+    line = (
+        f"buildings      {city_load['loaded']} loaded: {city_load['heights_from_tag']} heights "
+        f"from the data, {city_load['heights_from_levels']} from building:levels, "
+        f"{city_load['heights_assumed']} assumed; {city_load['skipped_total']} skipped"
+        + (f" ({reasons})" if reasons else "")
+    )
+    return [line] + ([f"               {city_load['warning']}"] if city_load["warning"] else [])
 
 
 def _roi_text(roi_lla, area_m2: float | None) -> str:
@@ -261,6 +278,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
+    for line in _city_load_lines(summary.get("city_load")):
+        print(" ".join(line.split()))  # one line each, without the evaluate column padding
     best = summary["best"]
     with_haps = (
         f"mean 3D CRLB {number_text(best['mean_crlb_m'], 2, ' m')} with {best['count']} HAPS"

@@ -122,8 +122,10 @@ class CityConfig(_Section):
         description="Side of an itu-p1410 city's square [m]; empty = 1000 m (only with an "
         "itu-p1410 source).",
     )
-    format: Literal["auto", "geojson", "osm", "mesh", "mitsuba"] = Field(
-        "auto", description="File format; 'auto' infers it from the file suffix."
+    format: Literal["auto", "geojson", "osm", "cityjson", "mesh", "mitsuba"] = Field(
+        "auto",
+        description="File format; 'auto' infers it from the file suffix (a .json file whose "
+        "type is CityJSON is read as CityJSON).",
     )
     origin_lla: tuple[Latitude, Longitude, GroundHeight] | None = Field(
         None,
@@ -139,7 +141,27 @@ class CityConfig(_Section):
         3.0,
         gt=0.0,
         le=10.0,
-        description="OSM height per building:level when height is missing [m].",
+        description="Storey height for building:levels (+ roof:levels) when an OSM or "
+        "GeoJSON building has no height [m].",
+    )
+    default_height_m: float = Field(
+        9.0,
+        gt=0.0,
+        le=500.0,
+        allow_inf_nan=False,
+        description="Height of an OSM or GeoJSON building with neither a height nor "
+        "building:levels [m] (three storeys, the OSM2World default).",
+    )
+    default_height_by_type: bool = Field(
+        True,
+        description="Give such buildings the storeys of their type instead where it is "
+        "listed (1 for garage, carport, shed, hut, cabin, greenhouse, roof; 5 for a "
+        "multi-storey car park), times metres_per_level.",
+    )
+    crs: str | None = Field(
+        None,
+        description="CRS of a CityJSON file's coordinates (e.g. 'EPSG:7415') when its "
+        "metadata.referenceSystem names none; empty = the file's own.",
     )
     roi_lla: list[tuple[Latitude, Longitude]] | None = Field(
         None,

@@ -335,6 +335,7 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
         "threshold_m": config.optimizer.threshold_m,
         "evaluations": int(result.evaluations),
         "los_share_satellites": scenario.satellite_los_share(),
+        "city_load": scenario.city.load_report.to_dict(),
         "settings": {
             "seed": config.optimizer.seed,
             "preset": config.optimizer.preset,

@@ -116,6 +116,9 @@ class EvaluationResult:
         Mean 3D CRLB over receivers with satellites and those HAPS [m].
     with_haps_unobservable_receivers : int or None
         Receivers whose CRLB with the HAPS is still infinite.
+    city_load : dict or None
+        The city's load report (:meth:`hapsplan.city.LoadReport.to_dict`): buildings
+        loaded, where their heights came from, skipped per reason, and a warning line.
     """
 
     epochs_utc: tuple[str, ...]
@@ -136,6 +139,7 @@ class EvaluationResult:
     haps: list[dict[str, float]] | None = None
     with_haps_mean_crlb_m: float | None = None
     with_haps_unobservable_receivers: int | None = None
+    city_load: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``hapsplan evaluate --json`` object (the HAPS keys only when HAPS were given)."""
@@ -143,6 +147,7 @@ class EvaluationResult:
             "epoch_utc": self.epochs_utc[0],
             "epochs_utc": list(self.epochs_utc),
             "city": self.city,
+            "city_load": self.city_load,
             "orbits": self.orbits,
             "constellation": self.constellation,
             "region_center_lla": self.region_center_lla,
@@ -609,4 +614,5 @@ class Scenario:
             haps=haps,
             with_haps_mean_crlb_m=with_haps_mean,
             with_haps_unobservable_receivers=with_haps_unobservable,
+            city_load=self.city.load_report.to_dict(),
         )

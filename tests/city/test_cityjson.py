@@ -317,3 +317,49 @@ def test_real_lod2_samples_load_whole():
     c = rot.footprints_enu_m[0].representative_point()
     rx = np.array([[c.x, c.y, 1.0], [c.x + 50.0, c.y, 1.0]])
     np.testing.assert_array_equal(rot.los_pairs(rx, rx + [0, 0, 100.0]), [False, True])
+
+
+def _config(tmp_path: Path, city: Path) -> Path:
+    """Receivers in the streets between the blocks, the house and the canopy (RD 5..55 m
+    east, 12..28 m north of (X0, Y0))."""
+    corners = [(5, 12), (55, 12), (55, 28), (5, 28)]
+    lon, lat = _RD_TO_WGS84.transform([X0 + x for x, _ in corners], [Y0 + y for _, y in corners])
+    roi = ", ".join(f"[{a:.8f}, {o:.8f}]" for a, o in zip(lat, lon, strict=True))
+    path = tmp_path / "cj.toml"
+    path.write_text(
+        f'[city]\nsource = "{city}"\nmargin_m = 2.0\nroi_lla = [{roi}]\n'
+        "[receivers]\ncount = 10\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize("name", ["delft.city.json", "delft.json"])
+def test_city_source_detected_by_content(tmp_path, capsys, name):
+    from hapsplan import cli
+
+    config = _config(tmp_path, write_delft(tmp_path / name))
+    assert cli.main(["evaluate", "--config", str(config), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["city"].startswith("cityjson:") and out["city_load"]["loaded"] == 4
+    assert out["receivers"] == 10
+
+
+@pytest.mark.parametrize(
+    "overrides,problem",
+    [
+        ({"transform": None}, "has no valid transform"),
+        (
+            {"metadata": {"referenceSystem": "https://www.opengis.net/def/crs/EPSG/0/999999"}},
+            "names an unknown CRS EPSG:999999",
+        ),
+        ({"CityObjects": {}}, "has no CityObjects"),
+    ],
+)
+def test_broken_cityjson_exits_2_from_the_cli(tmp_path, capsys, overrides, problem):
+    from hapsplan import cli
+
+    config = _config(tmp_path, write_delft(tmp_path / "bad.city.json", **overrides))
+    assert cli.main(["evaluate", "--config", str(config)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert problem in err and "bad.city.json" in err
+    assert "\n" not in err and "Traceback" not in err

@@ -274,3 +274,69 @@ def test_load_report_defaults_and_old_name():
     assert rep.defaulted_heights == 2
     assert rep.summary() == "3 loaded (2 assumed), 0 skipped"
     assert LoadReport(loaded=0).assumed_or_skipped_share == 0.0
+
+
+def _oakland_config(tmp_path: Path, extra: str = "") -> Path:
+    osm = write_oakland_extract(tmp_path / "west_oakland.osm")
+    path = tmp_path / "oakland.toml"
+    path.write_text(
+        f'[city]\nsource = "{osm}"\nmargin_m = 5.0\n{extra}\n'
+        "[receivers]\ncount = 12\nclearance_m = 1.0\n"
+        "[optimizer]\npopulation = 8\ngenerations = 2\n"
+        "[output]\nfigures = false\nreport = true\n"
+    )
+    return path
+
+
+def test_evaluate_prints_and_returns_the_load_report(tmp_path, capsys):
+    from hapsplan import cli
+
+    config = _oakland_config(tmp_path)
+    assert cli.main(["evaluate", "--config", str(config)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("buildings"))
+    assert lines[i] == (
+        "buildings      24 loaded: 7 heights from the data, 6 from building:levels, "
+        "11 assumed; 4 skipped (1 footprint without area; 1 references missing nodes; "
+        "2 unclosed way)"
+    )
+    assert lines[i + 1].strip().startswith("warning: 11 of 28 buildings got an assumed height")
+    assert cli.main(["evaluate", "--config", str(config), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["city_load"]["loaded"] == 24 and out["city_load"]["heights_assumed"] == 11
+
+
+def test_config_keys_reach_the_loader(tmp_path):
+    from hapsplan.build import load_city
+    from hapsplan.config import RunConfig, load_config
+
+    assert RunConfig().city.default_height_m == DEFAULT_HEIGHT_M  # schema default = loader's
+    config = load_config(
+        _oakland_config(
+            tmp_path,
+            "default_height_m = 12.0\ndefault_height_by_type = false\nmetres_per_level = 3.5",
+        )
+    )
+    city = load_city(config.city)
+    heights = {round(float(h), 9) for h in city.heights_m}
+    assert 12.0 in heights and 3.0 not in heights and 17.5 in heights  # 5 x 3.5 m
+
+
+def test_run_stores_and_reports_the_load_report(tmp_path, capsys):
+    from hapsplan import cli
+
+    out = tmp_path / "run"
+    assert cli.main(["run", "--config", str(_oakland_config(tmp_path)), "--out", str(out),
+                     "--quiet"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("buildings 24 loaded: 7 heights from the data")
+    assert printed[1].startswith("warning: 11 of 28 buildings")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["city_load"]["skipped"] == {
+        "footprint without area": 1,
+        "references missing nodes": 1,
+        "unclosed way": 2,
+    }
+    page = (out / "report.html").read_text()
+    assert "The city model holds 24 buildings: 7 with a height from the data" in page
+    assert "Warning: 11 of 28 buildings got an assumed height" in page

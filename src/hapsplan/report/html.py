@@ -118,8 +118,27 @@ def _what_was_computed(summary: Mapping[str, Any]) -> str:
         f"the positions of the HAPS in the feasible region{region}. The result is the best "
         "configuration this search found, not a proven optimum; the CRLB bounds the error "
         "standard deviation of an efficient estimator under these models, it is not a "
-        "measured accuracy."
+        "measured accuracy." + _city_load_text(summary.get("city_load"))
     )
+
+
+def _city_load_text(city_load: Mapping[str, Any] | None) -> str:
+    """The sentence on the buildings of the city model (and the warning), or nothing."""
+    if not city_load:
+        return ""
+    skipped = city_load.get("skipped") or {}
+    reasons = "; ".join(f"{n} {why}" for why, n in skipped.items())
+    text = (
+        f" The city model holds {city_load.get('loaded')} buildings: "
+        f"{city_load.get('heights_from_tag')} with a height from the data, "
+        f"{city_load.get('heights_from_levels')} from building:levels and "
+        f"{city_load.get('heights_assumed')} with an assumed default height; "
+        f"{city_load.get('skipped_total')} inputs were skipped"
+        + (f" ({reasons})." if reasons else ".")
+    )
+    if city_load.get("warning"):
+        text += f" {str(city_load['warning'])[:1].upper()}{str(city_load['warning'])[1:]}."
+    return text
 
 
 def _settings_rows(summary: Mapping[str, Any]) -> list[list[Any]]:
