@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from hapsplan.city import City, CityError, MeshScene, load_mesh
+from hapsplan.city.mesh import read_binary_ply, read_mesh_file
 
 ORIGIN = np.array([40.7066, -74.0098, 0.0])
 
@@ -90,3 +91,71 @@ def test_loader_record_and_classmethod_agree(tmp_path, two_boxes):
     np.testing.assert_array_equal(scene.vertices_enu_m, city.vertices_enu_m)
     np.testing.assert_array_equal(scene.faces, city.faces)
     assert not scene.ground_face.any()
+
+
+def _ply_bytes(v, f, *, order="<", extra_vertex=True, counts=None):
+    """A binary PLY file written by hand: float x y z (+ normals and uchar colours), faces
+    as ``uchar`` counts and ``int`` indices, then a trailing ``edge`` element."""
+    fmt = "binary_little_endian" if order == "<" else "binary_big_endian"
+    head = ["ply", f"format {fmt} 1.0", "comment written by the test", f"element vertex {len(v)}"]
+    head += [f"property float {c}" for c in "xyz"]
+    vfields = [(c, order + "f4") for c in "xyz"]
+    if extra_vertex:
+        head += ["property float nx", "property uchar red"]
+        vfields += [("nx", order + "f4"), ("red", "u1")]
+    head += [f"element face {len(f)}", "property list uchar int vertex_indices"]
+    head += ["property uchar flags", "element edge 1", "property int vertex1"]
+    head += ["property int vertex2", "end_header"]
+    vert = np.zeros(len(v), dtype=vfields)
+    for i, c in enumerate("xyz"):
+        vert[c] = v[:, i]
+    face = np.zeros(len(f), dtype=[("n", "u1"), ("i", order + "i4", (3,)), ("flags", "u1")])
+    face["n"] = 3 if counts is None else counts
+    face["i"] = f
+    return ("\n".join(head) + "\n").encode() + vert.tobytes() + face.tobytes() + bytes(8)
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_binary_ply_read_with_numpy_agrees_with_trimesh(tmp_path, order):
+    rng = np.random.default_rng(3)
+    v = rng.uniform(-50, 50, (40, 3)).astype(np.float32).astype(np.float64)
+    f = rng.integers(0, 40, (60, 3))
+    path = tmp_path / "part.ply"
+    path.write_bytes(_ply_bytes(v, f, order=order))
+    fast = read_binary_ply(path)
+    assert fast is not None
+    np.testing.assert_array_equal(fast[0], v)
+    np.testing.assert_array_equal(fast[1], f)
+    ref = trimesh.load(path, process=False)
+    np.testing.assert_array_equal(fast[0], np.asarray(ref.vertices))
+    np.testing.assert_array_equal(fast[1], np.asarray(ref.faces))
+
+
+def test_ply_outside_the_fast_path_is_read_by_trimesh(tmp_path):
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    quad = np.array([[0, 1, 2, 3]])
+    ascii_path = tmp_path / "ascii.ply"
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False).export(ascii_path, encoding="ascii")
+    assert read_binary_ply(ascii_path) is None
+    vv, ff = read_mesh_file(ascii_path)
+    assert len(ff) == 2 and vv.shape == (4, 3)
+    # A face with 4 corners: the fixed-size record does not hold, so trimesh triangulates.
+    head = "ply\nformat binary_little_endian 1.0\nelement vertex 4\n" + "".join(
+        f"property float {c}\n" for c in "xyz"
+    )
+    head += "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+    body = v.astype("<f4").tobytes() + np.uint8(4).tobytes() + quad.astype("<i4").tobytes()
+    quad_path = tmp_path / "quad.ply"
+    quad_path.write_bytes(head.encode() + body)
+    assert read_binary_ply(quad_path) is None
+    vv, ff = read_mesh_file(quad_path)
+    assert len(ff) == 2
+
+
+def test_binary_ply_with_bad_indices_is_one_sentence(tmp_path, one_sentence):
+    v = np.zeros((3, 3))
+    path = tmp_path / "bad_index.ply"
+    path.write_bytes(_ply_bytes(v, np.array([[0, 1, 7]])))
+    with pytest.raises(CityError, match="face indices outside") as exc:
+        read_mesh_file(path)
+    one_sentence(exc, "bad_index.ply")

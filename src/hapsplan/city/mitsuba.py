@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
 
@@ -62,6 +63,7 @@ def load_mitsuba(path: str | Path, origin_lla: ArrayLike) -> MeshScene:
             v = defaults.get(v[1:], v)
         return v
 
+    parent = os.path.abspath(path.parent)
     parts: list[MeshPart] = []
     skipped: dict[str, int] = {}
     for shape in root.findall("shape"):
@@ -74,7 +76,7 @@ def load_mitsuba(path: str | Path, origin_lla: ArrayLike) -> MeshScene:
             )
             if not fn:
                 raise CityError(f"city file {path} has a {kind} shape without a filename")
-            mesh_path = (path.parent / fn).resolve()
+            mesh_path = Path(os.path.normpath(os.path.join(parent, fn)))
             v, f = read_mesh_file(mesh_path, referenced_by=path)
             name += " " + fn
         elif kind == "rectangle":
