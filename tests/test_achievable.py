@@ -181,3 +181,25 @@ def test_bad_input_is_one_clear_error():
         achievable.wls_rms_m(np.ones((4, 2)), np.ones(4))
     with pytest.raises(ValueError, match="system_index"):
         achievable.crlb_multi_clock_m(np.ones((4, 3)), np.ones(4), -np.ones(4, int))
+
+
+def test_naive_bias_from_summaries_that_add_over_link_sets():
+    u, psi, rng = _random_links(500, 12, seed=6)
+    variance = np.where(psi > 0, rng.choice([100.0, SAT.nlos.variance_m2], psi.shape), np.inf)
+    mu_nlos, var_nlos = achievable.error_moments(SAT.nlos)
+    assert (mu_nlos, var_nlos) == pytest.approx((38.0, 1358.5))
+    assert achievable.error_moments(SAT.los) == (0.0, 100.0)
+    mean = np.where(variance > 1000.0, mu_nlos, 0.0)
+    sys_idx = rng.integers(0, 2, size=psi.shape)
+    w = np.where(np.isfinite(variance), 1.0 / variance, 0.0)
+    ref = achievable.naive_bias_m(u, variance, mean, None, sys_idx)
+    a, b = slice(0, 5), slice(5, None)
+    sums = achievable.system_fisher_sums(u[:, a], w[:, a], sys_idx[:, a], 2)
+    sums = sums + achievable.system_fisher_sums(u[:, b], w[:, b], sys_idx[:, b], 2)
+    bias = achievable.system_bias_sums(u[:, a], w[:, a], mean[:, a], sys_idx[:, a], 2)
+    bias = bias + achievable.system_bias_sums(u[:, b], w[:, b], mean[:, b], sys_idx[:, b], 2)
+    got = achievable.naive_bias_from_sums(sums, bias, (w > 0).sum(axis=1))
+    ok = np.isfinite(ref.rms_m)
+    assert ok.sum() > 400 and np.array_equal(np.isfinite(got.rms_m), ok)
+    np.testing.assert_allclose(got.bias_m[ok], ref.bias_m[ok], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(got.rms_m[ok], ref.rms_m[ok], rtol=1e-9)

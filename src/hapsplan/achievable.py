@@ -10,9 +10,9 @@ whole batches (candidates x receivers x links), the linearised error of two such
   subtracted and the link is weighted by ``1 / V_k`` (``V_k`` the LOS variance or the NLOS
   mixture variance). It is unbiased and its 3D RMS error is
   ``sqrt(tr [(H^T V^-1 H)^-1]_pos)`` (``docs/achievable.md`` Sec. 2);
-* :func:`naive_bias_m`, a WLS that ignores the NLOS mean: its position bias is
-  ``[(H^T W H)^-1 H^T W mu]_pos`` and its RMS error ``sqrt(|bias|^2 + tr [G V G^T])``
-  (Sec. 3);
+* :func:`naive_bias_m` (and :func:`naive_bias_from_sums`), a WLS that ignores the NLOS mean:
+  its position bias is ``[(H^T W H)^-1 H^T W mu]_pos`` and its RMS error
+  ``sqrt(|bias|^2 + tr [G V G^T])`` (Sec. 3);
 
 and :func:`crlb_multi_clock_m`, the CRLB with one clock per system (Sec. 1).
 
@@ -47,6 +47,7 @@ from hapsplan.crlb import (
     crlb_3d_from_sums,
     fisher_sums,
 )
+from hapsplan.errors import Gaussian, GaussianMixture
 
 __all__ = [
     "ReducedGeometry",
@@ -57,6 +58,9 @@ __all__ = [
     "wls_rms_m",
     "naive_bias_m",
     "NaiveError",
+    "system_bias_sums",
+    "naive_bias_from_sums",
+    "error_moments",
 ]
 
 
@@ -424,3 +428,100 @@ def naive_bias_m(
         np.where(ok, norm, np.inf),
         np.where(ok, rms, np.inf),
     )
+
+
+def system_bias_sums(
+    unit_vectors: ArrayLike,
+    weight_per_m2: ArrayLike,
+    mean_m: ArrayLike,
+    system_index: ArrayLike | None = None,
+    n_systems: int | None = None,
+) -> NDArray[np.float64]:
+    """Per-system sums ``(sum w mu, sum w mu u)`` that, with :func:`system_fisher_sums`, give the
+    naive bias of eq. (3) of ``docs/achievable.md``; like those, they add over link sets.
+
+    Parameters
+    ----------
+    unit_vectors : (..., L, 3) float
+        Unit line-of-sight vectors, receiver to source.
+    weight_per_m2 : (..., L) float
+        The estimator's link weights [1/m^2]; 0 marks an unused link.
+    mean_m : (..., L) float
+        Error mean of each link [m].
+    system_index : (..., L) int, optional
+        System (clock) of each link (default: all 0).
+    n_systems : int, optional
+        Number of systems ``S`` (default: ``max(system_index) + 1``).
+
+    Returns
+    -------
+    (..., S, 4) float
+        ``(sum w mu, sum w mu u_x, sum w mu u_y, sum w mu u_z)`` over each system's links.
+    """
+    u, w, sys_idx = _prepare(unit_vectors, weight_per_m2, None, system_index)
+    n_sys = _n_systems(sys_idx, n_systems)
+    wm = w * np.broadcast_to(np.asarray(mean_m, dtype=float), w.shape)
+    wm_s = np.where(sys_idx[..., None, :] == np.arange(n_sys)[:, None], wm[..., None, :], 0.0)
+    return np.concatenate(
+        [wm_s.sum(axis=-1)[..., None], np.einsum("...sl,...li->...si", wm_s, u)], axis=-1
+    )
+
+
+def naive_bias_from_sums(sums: ArrayLike, bias_sums: ArrayLike, n_links: ArrayLike) -> NaiveError:
+    """:func:`naive_bias_m` with ``w = 1 / V`` from per-system summaries, for batches.
+
+    ``bias = -S^-1 sum_s (sum_{k in s} w mu u - ubar_s sum_{k in s} w mu)`` with ``S`` of eq.
+    (1) and ``rms = sqrt(|bias|^2 + tr S^-1)`` (the covariance ``S^-1`` holds for ``w = 1 / V``
+    only).
+
+    Parameters
+    ----------
+    sums : (..., S, 10) float
+        :func:`system_fisher_sums` with weights ``1 / V``.
+    bias_sums : (..., S, 4) float
+        :func:`system_bias_sums` with the same weights.
+    n_links : (...) int
+        Number of links used, all systems together.
+
+    Returns
+    -------
+    NaiveError
+    """
+    s = np.asarray(sums, dtype=float)
+    q = np.asarray(bias_sums, dtype=float)
+    c = s[..., 0]
+    used = c > 0
+    inv_c = np.where(used, 1.0 / np.where(used, c, 1.0), 0.0)
+    b = s[..., 1:4]
+    tot = s.sum(axis=-2)
+    a = np.stack(
+        [
+            np.stack([tot[..., 4], tot[..., 7], tot[..., 8]], axis=-1),
+            np.stack([tot[..., 7], tot[..., 5], tot[..., 9]], axis=-1),
+            np.stack([tot[..., 8], tot[..., 9], tot[..., 6]], axis=-1),
+        ],
+        axis=-2,
+    )
+    s_mat = a - np.einsum("...s,...si,...sj->...ij", inv_c, b, b)
+    inverse, ok = _inverse_3x3(s_mat)
+    ok = ok & (np.asarray(n_links) >= 3 + used.sum(axis=-1))
+    g = (q[..., 1:4] - b * (q[..., 0] * inv_c)[..., None]).sum(axis=-2)
+    bias = -np.einsum("...ij,...j->...i", np.where(ok[..., None, None], inverse, 0.0), g)
+    norm = np.sqrt(np.sum(bias * bias, axis=-1))
+    tr = _trace_rms(inverse, ok) ** 2
+    with np.errstate(invalid="ignore"):
+        rms = np.sqrt(np.where(ok, norm * norm + np.where(ok, tr, 0.0), 0.0))
+    return NaiveError(
+        np.where(ok[..., None], bias, np.nan),
+        np.where(ok, norm, np.inf),
+        np.where(ok, rms, np.inf),
+    )
+
+
+def error_moments(model: Gaussian | GaussianMixture) -> tuple[float, float]:
+    """Mean [m] and variance [m^2] of a pseudorange error model (the ``mu`` and ``V`` above)."""
+    if isinstance(model, Gaussian):
+        return float(model.mean_m), float(model.sigma_m**2)
+    if isinstance(model, GaussianMixture):
+        return float(np.dot(model.weights, model.means_m)), float(model.variance_m2)
+    raise TypeError(f"error_moments needs a Gaussian or GaussianMixture, got {model!r}")
