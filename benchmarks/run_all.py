@@ -6,10 +6,10 @@ Usage::
     python benchmarks/run_all.py --quick    # fewer repetitions and sizes (about 1 minute)
     python benchmarks/run_all.py --only los,crlb
 
-Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling``, ``positioning`` (see each
-``bench_*.py``). Every benchmark prints its table; the headline figures are collected in
-``results/summary.md`` (the table the main README quotes), next to one CSV per benchmark and
-``results/scaling.png``.
+Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling``, ``positioning``,
+``footprint_load`` (see each ``bench_*.py``). Every benchmark prints its table; the headline
+figures are collected in ``results/summary.md`` (the table the main README quotes), next to
+one CSV per benchmark and ``results/scaling.png``.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_crlb  # noqa: E402
+import bench_footprint_load  # noqa: E402
 import bench_full_run  # noqa: E402
 import bench_los  # noqa: E402
 import bench_optimizer  # noqa: E402
@@ -29,7 +30,7 @@ import bench_positioning  # noqa: E402
 import bench_scaling  # noqa: E402
 from _util import RESULTS_DIR, fmt, machine, table  # noqa: E402
 
-BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling", "positioning")
+BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling", "positioning", "footprint_load")
 
 
 def summary_rows(results: dict) -> list[dict]:
@@ -73,6 +74,16 @@ def summary_rows(results: dict) -> list[dict]:
                 "baseline": f"pymoo NSGA-II {r['pymoo_nsga2_ms_per_gen']:.2f} ms/generation",
                 "ratio": fmt(r["ratio"]),
                 "goal": ">= 1",
+            }
+        )
+    for r in results.get("footprint_load", []):
+        rows.append(
+            {
+                "benchmark": f"load {r['buildings']:,} {r['format']} buildings + Embree scene",
+                "hapsplan": f"{r['hapsplan_s']:.2f} s",
+                "baseline": f"shapely + trimesh extrude_polygon {r['baseline_s']:.2f} s",
+                "ratio": fmt(r["ratio"]),
+                "goal": "a few s, > 1",
             }
         )
     full = results.get("full_run")
@@ -159,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         "full_run": bench_full_run,
         "scaling": bench_scaling,
         "positioning": bench_positioning,
+        "footprint_load": bench_footprint_load,
     }
     t0 = time.perf_counter()
     results = {name: modules[name].main(args.quick) for name in chosen}

@@ -161,7 +161,7 @@ def load_osm(
         for shell in outers:
             p = shapely.Polygon(xy(shell))
             mine = [h.exterior.coords for h in holes if p.contains(h.representative_point())]
-            shells.append(shapely.Polygon(p.exterior.coords, mine))
+            shells.append(shapely.Polygon(p.exterior.coords, mine) if mine else p)
         geom = shells[0] if len(shells) == 1 else shapely.MultiPolygon(shells)
         buildings_ll.append((geom, tags))
     if not buildings_ll and not skipped:
