@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("[0-9]*.py"))
-# examples that run a full optimisation belong to the slow set
-SLOW = {"03_time_robust.py"}
+# examples that run a full optimisation (or trace rays for a minute) belong to the slow set
+SLOW = {"03_time_robust.py", "04_morphologies.py"}
 
 
 @pytest.mark.parametrize(

@@ -9,8 +9,11 @@ import pytest
 import shapely
 from scipy import stats
 
-from hapsplan.city import City
+from hapsplan import build, cli
+from hapsplan.city import City, load_itu_p1410
+from hapsplan.config import ITU_P1410_ENVIRONMENTS, ConfigError, load_config, parse_config
 from hapsplan.morphology import (
+    CHECK_ELEVATIONS_DEG,
     ENVIRONMENTS,
     MIN_BUILDING_HEIGHT_M,
     al_hourani_los_probability,
@@ -20,6 +23,7 @@ from hapsplan.morphology import (
     los_curves,
     los_footprints_exact,
     los_raytraced,
+    los_survey,
     p1410_los_probability,
     stratified_azimuths_deg,
     street_receivers,
@@ -310,3 +314,139 @@ def test_los_curves_returns_the_four_curves():
     )
     # The street the receiver stands in: ray tracing is far below the analytic model.
     assert c.raytraced[1] < c.p1410[1] - 0.2
+
+
+def test_los_survey_is_los_curves_over_seeds_on_a_fine_grid():
+    kwargs = {"extent_m": 700.0, "n_receivers": 15, "n_azimuths": 12, "roi_half_width_m": 60.0}
+    check = [20.0, 45.0, 70.0]
+    sv = los_survey(
+        "urban",
+        seeds=(3, 4),
+        elevation_deg=[10.0, 20.0, 45.0, 70.0, 85.0],
+        check_elevation_deg=check,
+        **kwargs,
+    )
+    assert sv.seeds == (3, 4) and sv.raytraced.shape == (2, 5) and sv.check_exact.shape == (2, 3)
+    assert sv.rays_disagreeing == 0 and sv.n_rays_per_elevation == 180
+    for row, seed in enumerate(sv.seeds):
+        # The same city, receivers and azimuths as los_curves draws for that seed.
+        c = los_curves("urban", check, seed=seed, **kwargs)
+        np.testing.assert_array_equal(sv.check_raytraced[row], c.raytraced)
+        np.testing.assert_array_equal(sv.check_exact[row], c.footprints_exact)
+        np.testing.assert_array_equal(sv.raytraced[row, [1, 2, 3]], c.raytraced)
+    assert not np.array_equal(sv.raytraced[0], sv.raytraced[1])
+    np.testing.assert_allclose(sv.p1410, p1410_los_probability(sv.elevation_deg, "urban"))
+    np.testing.assert_allclose(sv.al_hourani, al_hourani_los_probability(sv.elevation_deg, "urban"))
+    assert CHECK_ELEVATIONS_DEG == (15.0, 30.0, 45.0, 60.0, 75.0)
+
+
+# ------------------------------------------------------------------ City.itu_p1410 and [city]
+
+
+def _toml(tmp_path, city: dict, receivers: int = 30) -> str:
+    lines = ["[city]"]
+    for key, value in city.items():
+        lines.append(f"{key} = {value!r}".replace("'", '"'))
+    lines += ["[receivers]", f"count = {receivers}"]
+    path = tmp_path / "city.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def test_the_schema_lists_the_loaders_environments():
+    assert ITU_P1410_ENVIRONMENTS == tuple(ENVIRONMENTS)
+
+
+def test_classmethod_is_the_loader_extruded_and_the_old_name():
+    city = City.itu_p1410("urban", extent_m=500.0, seed=4, origin_lla=ORIGIN)
+    direct = City.from_footprint_set(load_itu_p1410("urban", extent_m=500.0, seed=4))
+    old = itu_p1410_city("urban", extent_m=500.0, seed=4, origin_lla=ORIGIN)
+    for other in (direct, old):
+        np.testing.assert_array_equal(city.vertices_enu_m, other.vertices_enu_m)
+        np.testing.assert_array_equal(city.faces, other.faces)
+        np.testing.assert_array_equal(city.heights_m, other.heights_m)
+        assert city.source == other.source
+    assert itu_p1410_footprints is load_itu_p1410
+    # Defaults of the contract: a 1 km square, seed 0, the Wall Street origin.
+    default = City.itu_p1410("dense-urban")
+    assert default.n_buildings == 17 * 17  # round(1000 / 57.735) = 17 cells a side
+    np.testing.assert_array_equal(default.origin_lla, ORIGIN)
+    np.testing.assert_array_equal(
+        default.heights_m, City.itu_p1410("dense-urban", extent_m=1000.0, seed=0).heights_m
+    )
+
+
+@pytest.mark.parametrize(
+    ("keys", "kwargs"),
+    [
+        ({}, {}),
+        ({"seed": 7, "extent_m": 600.0}, {"seed": 7, "extent_m": 600.0}),
+        (
+            {"seed": 3, "origin_lla": [48.85, 2.35, 35.0]},
+            {"seed": 3, "origin_lla": (48.85, 2.35, 35.0)},
+        ),
+    ],
+)
+def test_config_source_builds_the_same_city_as_the_classmethod(tmp_path, keys, kwargs):
+    config = load_config(_toml(tmp_path, {"source": "itu-p1410:high-rise-urban"} | keys))
+    assert config.city.source == "itu-p1410:high-rise-urban"  # kept, not read as a file
+    city = build.load_city(config.city)
+    expected = City.itu_p1410("high-rise-urban", **kwargs)
+    np.testing.assert_array_equal(city.vertices_enu_m, expected.vertices_enu_m)
+    np.testing.assert_array_equal(city.faces, expected.faces)
+    np.testing.assert_array_equal(city.heights_m, expected.heights_m)
+    np.testing.assert_array_equal(city.origin_lla, expected.origin_lla)
+    assert city.source == expected.source
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_scenario_on_each_environment_evaluates(tmp_path, name):
+    from hapsplan.scenario import Scenario
+
+    scenario = Scenario.from_toml(_toml(tmp_path, {"source": f"itu-p1410:{name}", "seed": 1}))
+    result = scenario.evaluate()
+    assert result.city.startswith(f"itu-p1410:{name} (seed 1,")
+    assert np.isfinite(result.satellite_only_mean_crlb_m)
+    assert result.satellite_only_mean_crlb_m > 0.0
+    # Street receivers of the normal path: 30 of them, in the streets, 2 m from every wall.
+    rx = scenario.receivers_enu_m
+    assert rx.shape == (30, 3)
+    city = scenario.city
+    d = shapely.distance(city.footprint_union, shapely.points(rx[:, :2]))
+    assert np.all(d >= 2.0 - 1e-9)
+
+
+def test_unknown_environment_in_config_is_one_sentence_and_exit_2(tmp_path, capsys):
+    path = _toml(tmp_path, {"source": "itu-p1410:downtown"})
+    assert cli.main(["evaluate", "--config", path]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "downtown" in err and "city.source" in err, err
+    for name in NAMES:
+        assert f"itu-p1410:{name}" in err
+
+
+@pytest.mark.parametrize(
+    "city",
+    [{"seed": 1}, {"extent_m": 500.0}, {"source": "itu-p1410:urban", "extent_m": float("inf")}],
+)
+def test_seed_and_extent_belong_to_an_itu_p1410_source(city):
+    with pytest.raises(ConfigError) as exc:
+        parse_config({"city": city})
+    msg = str(exc.value)
+    assert "\n" not in msg and ("seed" in msg or "extent_m" in msg), msg
+
+
+def test_sweep_keeps_the_source_and_builds_one_city_per_seed(tmp_path):
+    from hapsplan.sweep.plan import load_sweep
+    from hapsplan.sweep.worker import _shared_scenario
+
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text(
+        '[grid]\n"city.source" = ["itu-p1410:urban"]\n"city.seed" = [0, 1]\n'
+        '"receivers.count" = [5]\n'
+    )
+    sweep = load_sweep(sweep_file)
+    assert [r.config.city.source for r in sweep.runs] == ["itu-p1410:urban"] * 2
+    cities = [_shared_scenario(r.config).city for r in sweep.runs]
+    for city, seed in zip(cities, (0, 1), strict=True):
+        np.testing.assert_array_equal(city.heights_m, City.itu_p1410("urban", seed=seed).heights_m)

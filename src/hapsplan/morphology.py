@@ -38,6 +38,7 @@ References
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,7 @@ __all__ = [
     "MIN_BUILDING_HEIGHT_M",
     "MAX_EXTENT_M",
     "LosCurves",
+    "LosSurvey",
     "environment",
     "load_itu_p1410",
     "itu_p1410_footprints",
@@ -75,11 +77,16 @@ __all__ = [
     "p1410_los_probability",
     "al_hourani_los_probability",
     "los_curves",
+    "los_survey",
 ]
 
 #: Height above the receiver of the sources used for LOS-against-elevation rays [m]: any
 #: height above the tallest roof gives the same answer.
 _SOURCE_UP_M = 20_000.0
+#: Elevations of the curves of :func:`los_survey`: 5 to 90 deg in 1 deg steps.
+SURVEY_ELEVATIONS_DEG: tuple[float, ...] = tuple(float(e) for e in range(5, 91))
+#: Elevations at which :func:`los_survey` checks the ray tracer against the footprints [deg].
+CHECK_ELEVATIONS_DEG: tuple[float, ...] = (15.0, 30.0, 45.0, 60.0, 75.0)
 
 #: The buildings of a seeded ITU-R P.1410 city, not yet extruded (the old name of
 #: :func:`hapsplan.city.itu_p1410.load_itu_p1410`).
@@ -442,6 +449,26 @@ class LosCurves:
     rays_disagreeing: int
 
 
+def _seeded_rays(
+    env: BuiltUpEnvironment,
+    seed: int,
+    extent_m: float,
+    n_receivers: int,
+    n_azimuths: int,
+    roi_half_width_m: float,
+    rx_height_m: float,
+    origin_lla: ArrayLike,
+) -> tuple[City, NDArray[np.float64], NDArray[np.float64]]:
+    """The city of ``seed``, its street receivers (N, 3) [m] and their azimuths (N, A) [deg]."""
+    city = itu_p1410_city(env, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
+    # Independent streams for the receivers and the azimuths (the city uses ``seed`` itself).
+    rx_rng, az_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    rx = street_receivers(
+        city, n_receivers, roi_half_width_m=roi_half_width_m, seed=rx_rng, height_m=rx_height_m
+    )
+    return city, rx, stratified_azimuths_deg(n_receivers, n_azimuths, seed=az_rng)
+
+
 def los_curves(
     environment_name: str | BuiltUpEnvironment,
     elevation_deg: ArrayLike,
@@ -484,13 +511,9 @@ def los_curves(
     """
     env = environment(environment_name)
     el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
-    city = itu_p1410_city(env, extent_m=extent_m, seed=seed, origin_lla=origin_lla)
-    # Independent streams for the receivers and the azimuths (the city uses ``seed`` itself).
-    rx_rng, az_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    rx = street_receivers(
-        city, n_receivers, roi_half_width_m=roi_half_width_m, seed=rx_rng, height_m=rx_height_m
+    city, rx, az = _seeded_rays(
+        env, seed, extent_m, n_receivers, n_azimuths, roi_half_width_m, rx_height_m, origin_lla
     )
-    az = stratified_azimuths_deg(n_receivers, n_azimuths, seed=az_rng)
     ray = los_raytraced(city, rx, az, el)
     exact = los_footprints_exact(city, rx, az, el)
     return LosCurves(
@@ -502,4 +525,120 @@ def los_curves(
         al_hourani=al_hourani_los_probability(el, env),
         n_rays_per_elevation=n_receivers * n_azimuths,
         rays_disagreeing=int(np.count_nonzero(ray != exact)),
+    )
+
+
+@dataclass(frozen=True)
+class LosSurvey:
+    """LOS probability against elevation of one environment over several seeded cities.
+
+    The ray-traced curve on a fine elevation grid, and at a few check elevations both ray
+    computations (:func:`los_raytraced`, :func:`los_footprints_exact`); the analytic curves
+    on the fine grid. Row ``s`` of every per-seed array is the city, receivers and azimuths
+    :func:`los_curves` draws for ``seeds[s]``.
+
+    Attributes
+    ----------
+    environment : str
+        Environment name.
+    seeds : tuple of int
+        Seeds of the cities, (S,).
+    elevation_deg : (E,) float
+        Fine elevation grid [deg].
+    raytraced : (S, E) float
+        Fraction of LOS rays per city, Embree.
+    check_elevation_deg : (C,) float
+        Check elevations [deg].
+    check_raytraced, check_exact : (S, C) float
+        Fraction of LOS rays per city at the check elevations, Embree and from the footprints.
+    p1410, al_hourani : (E,) float
+        ITU-R P.1410 analytic model (source far above the roofs) and Al-Hourani et al. sigmoid.
+    n_rays_per_elevation : int
+        Rays behind each per-city value (receivers x azimuths).
+    rays_disagreeing : int
+        Rays (over all cities and check elevations) on which the two ray computations differ.
+    """
+
+    environment: str
+    seeds: tuple[int, ...]
+    elevation_deg: NDArray[np.float64]
+    raytraced: NDArray[np.float64]
+    check_elevation_deg: NDArray[np.float64]
+    check_raytraced: NDArray[np.float64]
+    check_exact: NDArray[np.float64]
+    p1410: NDArray[np.float64]
+    al_hourani: NDArray[np.float64]
+    n_rays_per_elevation: int
+    rays_disagreeing: int
+
+
+def los_survey(
+    environment_name: str | BuiltUpEnvironment,
+    *,
+    seeds: Sequence[int] = (0, 1, 2, 3, 4),
+    elevation_deg: ArrayLike = SURVEY_ELEVATIONS_DEG,
+    check_elevation_deg: ArrayLike = CHECK_ELEVATIONS_DEG,
+    extent_m: float = 3000.0,
+    n_receivers: int = 200,
+    n_azimuths: int = 72,
+    roi_half_width_m: float = 300.0,
+    rx_height_m: float = DEFAULT_HEIGHT_M,
+    origin_lla: ArrayLike = DEFAULT_ORIGIN_LLA,
+) -> LosSurvey:
+    """Ray-traced LOS against elevation over seeded cities, checked by the footprints.
+
+    The data of ``docs/morphology.md`` Sec. 4 and of
+    :func:`hapsplan.report.morphology.fig_los_vs_elevation`. The exact-footprint computation
+    is the slow one, so it runs at the check elevations only; at those the two ray
+    computations are compared ray by ray.
+
+    Parameters
+    ----------
+    environment_name : str or BuiltUpEnvironment
+        A key of :data:`ENVIRONMENTS`.
+    seeds : sequence of int
+        One city (and its receivers and azimuths, as in :func:`los_curves`) per seed.
+    elevation_deg : (E,) float
+        Elevations of the ray-traced and analytic curves, in (0, 90] [deg].
+    check_elevation_deg : (C,) float
+        Elevations of the two-way check, in (0, 90] [deg].
+    extent_m, n_receivers, n_azimuths, roi_half_width_m, rx_height_m, origin_lla
+        As in :func:`los_curves`, with a 3 km city and a 600 m receiver square by default:
+        a ray leaving the square at elevation ``theta`` is ``1200 tan(theta)`` m up where it
+        leaves the city, above all but 1 in 10,000 high-rise roofs from 10 deg up and 1 in 10
+        at 5 deg, where the curve of that environment is slightly optimistic.
+
+    Returns
+    -------
+    LosSurvey
+    """
+    env = environment(environment_name)
+    el = np.asarray(elevation_deg, dtype=np.float64).reshape(-1)
+    check = np.asarray(check_elevation_deg, dtype=np.float64).reshape(-1)
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise ValueError("los_survey needs at least one seed")
+    fine, ray_check, exact_check, disagree = [], [], [], 0
+    for seed in seeds:
+        city, rx, az = _seeded_rays(
+            env, seed, extent_m, n_receivers, n_azimuths, roi_half_width_m, rx_height_m, origin_lla
+        )
+        fine.append(los_raytraced(city, rx, az, el).mean(axis=(0, 2)))
+        ray = los_raytraced(city, rx, az, check)
+        exact = los_footprints_exact(city, rx, az, check)
+        ray_check.append(ray.mean(axis=(0, 2)))
+        exact_check.append(exact.mean(axis=(0, 2)))
+        disagree += int(np.count_nonzero(ray != exact))
+    return LosSurvey(
+        environment=env.name,
+        seeds=seeds,
+        elevation_deg=el,
+        raytraced=np.array(fine),
+        check_elevation_deg=check,
+        check_raytraced=np.array(ray_check),
+        check_exact=np.array(exact_check),
+        p1410=p1410_los_probability(el, env, rx_height_m=rx_height_m),
+        al_hourani=al_hourani_los_probability(el, env),
+        n_rays_per_elevation=n_receivers * n_azimuths,
+        rays_disagreeing=disagree,
     )

@@ -14,6 +14,8 @@ notebook as well as from :func:`write_all`. One module per kind of figure:
                                 ``fig_crlb_by_count_final`` (Fig. 5), ``fig_crlb_over_time``
 :mod:`~hapsplan.report.sky`     ``fig_skyplot``, ``sky_mask``
 :mod:`~hapsplan.report.view3d`  ``write_view3d`` (plotly)
+:mod:`~.morphology`             ``fig_los_vs_elevation``: LOS of the ITU-R P.1410 cities
+                                (not part of a run's report)
 :mod:`~hapsplan.report.html`    ``write_report_html``
 ==============================  ============================================================
 
