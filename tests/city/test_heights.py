@@ -340,3 +340,65 @@ def test_run_stores_and_reports_the_load_report(tmp_path, capsys):
     page = (out / "report.html").read_text()
     assert "The city model holds 24 buildings: 7 with a height from the data" in page
     assert "Warning: 11 of 28 buildings got an assumed height" in page
+
+
+REAL_OSM = Path(__file__).resolve().parents[1] / "data" / "osm"
+
+
+def _independent_building_count(path: Path) -> int:
+    """Building ways not used as a relation's outer ring, plus building multipolygons,
+    counted straight from the XML (no hapsplan code)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+
+    def is_building(el) -> bool:
+        tags = {t.get("k"): t.get("v") for t in el.findall("tag")}
+        return any(tags.get(k, "no") != "no" for k in ("building", "building:part"))
+
+    ways = {w.get("id"): w for w in root.iter("way")}
+    rel_ways, n_rel = set(), 0
+    for rel in root.iter("relation"):
+        tags = {t.get("k"): t.get("v") for t in rel.findall("tag")}
+        outers = [
+            m.get("ref")
+            for m in rel.findall("member")
+            if m.get("type") == "way" and m.get("role", "") in ("outer", "")
+        ]
+        old_style = len(outers) == 1 and outers[0] in ways and is_building(ways[outers[0]])
+        if tags.get("type") == "multipolygon" and (is_building(rel) or old_style):
+            n_rel += 1
+            rel_ways.update(outers)
+    return n_rel + sum(1 for wid, w in ways.items() if is_building(w) and wid not in rel_ways)
+
+
+@pytest.mark.parametrize(
+    "name,loaded,levels,skipped",
+    [
+        ("west_oakland.osm.bz2", 23, 2, {}),
+        (
+            "village_10.068_48.135_10.071_48.137.osm",
+            32,
+            9,
+            {"relation references missing ways": 1, "unclosed way": 1},
+        ),
+    ],
+)
+def test_real_osm_extracts_keep_every_building(tmp_path, name, loaded, levels, skipped):
+    """Two published extracts (tests/data/SOURCES.md) where the old rule kept 2 of 23 and
+    9 of 34: now every building with a usable outline is kept, and the skipped ones are
+    the relation whose member ways lie outside the cut and a way cut open by it."""
+    import bz2
+
+    path = REAL_OSM / name
+    if name.endswith(".bz2"):
+        path = tmp_path / name.removesuffix(".bz2")
+        path.write_bytes(bz2.decompress((REAL_OSM / name).read_bytes()))
+    city = City.from_osm(path)
+    rep = city.load_report
+    assert rep.loaded + rep.n_skipped == _independent_building_count(path)
+    assert (rep.loaded, rep.heights_from_levels, rep.skipped) == (loaded, levels, skipped)
+    assert rep.heights_from_tag == 0 and rep.heights_assumed == loaded - levels
+    assert rep.warning() is not None  # most heights are assumed, and the user is told
+    old_rule = City.from_osm(path, default_height_m=None, levels_by_type={})
+    assert old_rule.load_report.loaded == levels  # what the old loader kept
