@@ -10,16 +10,19 @@ import csv
 import io
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 import uuid
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 from hapsplan._format import csv_cell, metres_text
-from hapsplan.rundir import atomic_write_text
+from hapsplan.rundir import CHECKPOINT, atomic_write_text, remove_stale_temporaries
 from hapsplan.runner import RunInterrupted
 from hapsplan.sweep.figure import write_summary_figure
 from hapsplan.sweep.plan import Sweep, SweepRun, load_sweep
@@ -240,10 +243,14 @@ def run_sweep(
         + (f" ({skipped} already complete)" if skipped else "")
         + f" in {where}; results in {out / CSV_NAME}"
     )
-    if serial:
-        _serial(todo, ledger)
-    else:
-        _distributed(todo, ledger, client)
+    try:
+        if serial:
+            _serial(todo, ledger)
+        else:
+            _distributed(todo, ledger, client)
+    except KeyboardInterrupt:
+        _mark_interrupted(sweep, ledger.rows)
+        raise
     write_summary_figure(sweep, ledger.rows)
     n_failed = sum(r["status"] == "failed" for r in ledger.rows.values())
     ledger.say(
@@ -252,6 +259,77 @@ def run_sweep(
         + f", in {time.perf_counter() - ledger.t0:.1f} s"
     )
     return ledger.rows
+
+
+def _mark_interrupted(sweep: Sweep, rows: dict[str, dict[str, Any]]) -> None:
+    """After Ctrl-C: each unfinished run's row in ``sweep.csv`` says what its folder holds.
+
+    A run whose folder holds a complete summary (it finished as the sweep stopped) is
+    ``done``; one with a folder but no complete summary is ``interrupted`` (``--resume``
+    continues it from its checkpoint, or starts it again without one); a run never started
+    stays ``pending``.
+    """
+    for run in sweep.runs:
+        if rows.get(run.run_id, {}).get("status") in ("done", "failed"):
+            continue
+        if not run.run_dir.is_dir():
+            rows.pop(run.run_id, None)
+            continue
+        summary = completed_summary(run.run_dir)
+        if summary is not None:
+            rows[run.run_id] = {**summary_row(summary), "status": "done", "error": ""}
+        elif (run.run_dir / CHECKPOINT).exists():
+            rows[run.run_id] = {
+                "status": "interrupted",
+                "error": "stopped by Ctrl-C; --resume continues it from its checkpoint",
+            }
+        else:
+            rows[run.run_id] = {
+                "status": "interrupted",
+                "error": "stopped by Ctrl-C before its first checkpoint; --resume starts it again",
+            }
+    write_sweep_csv(sweep.out / CSV_NAME, sweep, rows)
+
+
+def _tidy_after_interrupt(sweep: Sweep) -> None:
+    """Once the local workers are gone: delete what their killed writers left, fix the rows.
+
+    A worker stopped by the cluster's shutdown may leave the temporary file of an atomic
+    write (never a half-written target) and may have finished its run after
+    :func:`_mark_interrupted` looked.
+    """
+    rows: dict[str, dict[str, Any]] = {}
+    path = sweep.out / CSV_NAME
+    with contextlib.suppress(OSError):
+        rows = {r["run_id"]: dict(r) for r in csv.DictReader(io.StringIO(path.read_text()))}
+    for run in sweep.runs:
+        if run.run_dir.is_dir():
+            remove_stale_temporaries(run.run_dir)
+    _mark_interrupted(sweep, rows)
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Start local worker processes that ignore SIGINT; Ctrl-C then reaches this process only.
+
+    A terminal's Ctrl-C goes to every process of the foreground group, so Dask's worker
+    processes would each raise ``KeyboardInterrupt`` and print their tracebacks. A signal
+    that is ignored (``SIG_IGN``) stays ignored across ``exec``, and Python keeps it so, so
+    worker processes spawned while this process ignores SIGINT never see it; this process
+    restores its own handler as soon as they have started, then handles Ctrl-C alone and
+    shuts the cluster down. A Ctrl-C while the workers start (a few seconds) is ignored.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        with warnings.catch_warnings():
+            # the dashboard moves to a free port when 8787 is taken, and says so (its link is
+            # printed with the sweep's first line)
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            yield
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _cluster_name(client: Client) -> str:
@@ -349,7 +427,7 @@ def _with_client(
     # memory to the system at once; for the many mid-sized temporaries of a run that costs
     # about 30 % in page faults, so the local workers keep glibc's default (an explicit
     # MALLOC_TRIM_THRESHOLD_ in the environment still wins).
-    with dask.config.set({_TRIM_KEY: None}):
+    with dask.config.set({_TRIM_KEY: None}), _workers_ignore_ctrl_c():
         # every task failure is reported in sweep.csv and error.txt; the workers' own
         # "Compute Failed" log records would only repeat them on stderr
         cluster = factory(
@@ -358,5 +436,9 @@ def _with_client(
             processes=True,
             silence_logs=logging.CRITICAL,
         )
-    with cluster, Client(cluster) as client:
-        return run_sweep(sweep, client=client, resume=resume, log=log)
+    try:
+        with cluster, Client(cluster) as client:
+            return run_sweep(sweep, client=client, resume=resume, log=log)
+    except KeyboardInterrupt:
+        _tidy_after_interrupt(sweep)  # the cluster, and with it every worker, has stopped
+        raise
