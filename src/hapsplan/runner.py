@@ -196,13 +196,14 @@ def run_experiment(
             raise ValueError(f"{run_dir} already holds a run; choose another --out or use --resume")
         config = _absolute_paths(config)
         elapsed_before = 0.0
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
-
     t0 = time.perf_counter()
+    # the scenario first: an input it refuses (a bad receiver file, city or orbit file)
+    # ends the run before anything is written
     scenario = (scenario_factory or Scenario.from_config)(config)
     satellite_only = scenario.satellite_only_crlb_m
     t_scenario = time.perf_counter() - t0
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
 
     settings = optimizer_settings(config)
     spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
