@@ -14,6 +14,7 @@ from hapsplan.receivers import (
     WALL_STREET_ROI_MARGIN_M,
     ReceiverError,
     load_receivers_csv,
+    place_csv_receivers,
     region_center_lla,
     roi_polygon_enu,
     sample_street_receivers,
@@ -105,6 +106,61 @@ def test_csv_round_trip(tmp_path, wall_street):
     assert header == "lat_deg,lon_deg,height_m"
     back = load_receivers_csv(path, city.origin_lla)
     np.testing.assert_allclose(back, rx, atol=1e-3)
+
+
+def test_csv_height_reference_on_flat_ground(tmp_path, wall_street):
+    # Wall Street has no ground triangles: the ground is the base of the nearest
+    # footprint, as for sampled receivers, so a CSV of sampled receivers' absolute heights
+    # and a CSV of 1.5 m above ground give the same receivers, and the sampler's heights.
+    city, roi = wall_street
+    rx = sample_street_receivers(city, 25, roi, seed=3)
+    absolute, above = tmp_path / "abs.csv", tmp_path / "above.csv"
+    save_receivers_csv(absolute, rx, city.origin_lla)
+    lines = absolute.read_text().splitlines()
+    above.write_text(
+        "\n".join([lines[0]] + [",".join(r.split(",")[:2] + ["1.5"]) for r in lines[1:]]) + "\n"
+    )
+    got_abs = place_csv_receivers(absolute, city, height_reference="ellipsoid").rx_enu_m
+    got_above = place_csv_receivers(above, city).rx_enu_m
+    np.testing.assert_allclose(got_abs, rx, atol=1e-3)
+    np.testing.assert_allclose(got_above, rx, atol=1e-3)
+    # Reading the absolute file as heights above ground stacks the file's height on the
+    # ground (the NYC bases are 0-12.5 m, so a misread shows where the base is not 0).
+    csv_h = np.array([float(r.split(",")[2]) for r in lines[1:]])
+    misread = place_csv_receivers(absolute, city).rx_enu_m
+    np.testing.assert_allclose(misread[:, 2], rx[:, 2] - 1.5 + csv_h, atol=1e-3)
+    assert np.max(misread[:, 2] - rx[:, 2]) > 2.0
+
+
+def test_csv_receiver_inside_a_building_or_underground(tmp_path, wall_street):
+    from hapsplan.geodesy import enu_to_lla
+
+    city, roi = wall_street
+    k = int(np.argmax(city.heights_m))
+    c = city.footprints_enu_m[k].representative_point()
+    lla_in = enu_to_lla(np.array([c.x, c.y, city.base_m[k] + 10.0]), city.origin_lla)
+    street = enu_to_lla(sample_street_receivers(city, 1, roi, seed=5)[0], city.origin_lla)
+    lat, lon, h = street
+    inside_row = f"{lla_in[0]:.9f},{lla_in[1]:.9f}"
+    path = tmp_path / "rx.csv"
+    path.write_text(f"lat_deg,lon_deg,height_m\n{lat:.9f},{lon:.9f},1.5\n{inside_row},10\n")
+    with pytest.raises(ReceiverError, match="rx.csv line 3 is inside a building$"):
+        place_csv_receivers(path, city)
+    kept = place_csv_receivers(path, city, on_invalid="drop")
+    assert kept.dropped == 1 and len(kept.rx_enu_m) == 1
+    under = tmp_path / "under.csv"
+    under.write_text(f"lat_deg,lon_deg,height_m\n{lat:.9f},{lon:.9f},{h:.4f}\n")
+    assert len(place_csv_receivers(under, city, height_reference="ellipsoid").rx_enu_m) == 1
+    rows = f"{lat:.9f},{lon:.9f},{h:.4f}\n{lat:.9f},{lon:.9f},{h - 2:.4f}\n"
+    under.write_text("lat_deg,lon_deg,height_m\n" + rows)
+    with pytest.raises(ReceiverError, match="under.csv line 3 is below the ground surface"):
+        place_csv_receivers(under, city, height_reference="ellipsoid")
+    under.write_text(f"lat_deg,lon_deg,height_m\n{lat:.9f},{lon:.9f},-0.5\n")
+    with pytest.raises(ReceiverError, match="under.csv line 2 is below the ground surface"):
+        place_csv_receivers(under, city)  # a negative height above the ground
+    path.write_text(f"lat_deg,lon_deg,height_m\n{inside_row},10\n")
+    with pytest.raises(ReceiverError, match="has no valid receiver"):
+        place_csv_receivers(path, city, on_invalid="drop")
 
 
 @pytest.mark.parametrize(

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hapsplan import orbits, receivers
 from hapsplan.city import City, is_cityjson
+from hapsplan.city.terrain import load_dem
 from hapsplan.config import (
     ITU_P1410_PREFIX,
     CityConfig,
@@ -40,6 +41,7 @@ __all__ = [
     "haps_region",
     "link_error_models",
     "load_city",
+    "load_city_file",
     "load_orbits",
     "region_of_interest_lla",
     "scenario_parts",
@@ -48,7 +50,29 @@ __all__ = [
 
 
 def load_city(cc: CityConfig) -> City:
-    """Load the :class:`hapsplan.city.City` a ``[city]`` section names.
+    """Load the :class:`hapsplan.city.City` a ``[city]`` section names, on its terrain.
+
+    The city file (:func:`load_city_file`), standing on the ``terrain`` DEM when one is
+    given (:meth:`hapsplan.city.City.on_terrain`); the DEM is read over the city's extent
+    and 200 m beyond it.
+
+    Raises
+    ------
+    ConfigError
+        For a mesh or Mitsuba scene without ``origin_lla``.
+    CityError
+        For a terrain file that cannot be read or does not reach under every building.
+    """
+    city = load_city_file(cc)
+    if cc.terrain is None:
+        return city
+    b = city.bounds_enu_m
+    box = (b[0, 0] - 200.0, b[0, 1] - 200.0, b[1, 0] + 200.0, b[1, 1] + 200.0)
+    return city.on_terrain(load_dem(cc.terrain, city.origin_lla, bounds_enu_m=box))
+
+
+def load_city_file(cc: CityConfig) -> City:
+    """Load the :class:`hapsplan.city.City` a ``[city]`` section's ``source`` names.
 
     Parameters
     ----------
@@ -216,7 +240,13 @@ def street_receivers(
         Where they came from, for the provenance.
     """
     if rc.csv is not None:
-        return receivers.load_receivers_csv(rc.csv, city.origin_lla), f"csv:{rc.csv}"
+        placed = receivers.place_csv_receivers(
+            rc.csv, city, height_reference=rc.height_reference, on_invalid=rc.on_invalid
+        )
+        source = f"csv:{rc.csv} (heights above the {rc.height_reference})"
+        if placed.dropped:
+            source += f", {placed.dropped} dropped as invalid, the first: {placed.first_dropped}"
+        return placed.rx_enu_m, source
     rx_enu = receivers.sample_street_receivers(
         city,
         rc.count,

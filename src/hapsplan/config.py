@@ -163,6 +163,12 @@ class CityConfig(_Section):
         description="CRS of a CityJSON file's coordinates (e.g. 'EPSG:7415') when its "
         "metadata.referenceSystem names none; empty = the file's own.",
     )
+    terrain: Path | None = Field(
+        None,
+        description="GeoTIFF DEM the city stands on (needs hapsplan[terrain]): buildings "
+        "on its lowest point under each footprint, receivers on its surface, its triangles "
+        "occlude; empty = flat ground at each building's base (docs/city.md Sec. 4).",
+    )
     roi_lla: list[tuple[Latitude, Longitude]] | None = Field(
         None,
         description="Region of interest as (lat, lon) vertices; empty = the Wall Street "
@@ -173,6 +179,7 @@ class CityConfig(_Section):
     )
 
     _check_source = field_validator("source")(_city_source)
+    _check_terrain = field_validator("terrain")(_existing_path)
 
     @model_validator(mode="after")
     def _synthetic_keys(self):
@@ -202,6 +209,17 @@ class ReceiversConfig(_Section):
     height_m: float = Field(1.5, ge=0.0, le=100.0, description="Antenna height above ground [m].")
     csv: Path | None = Field(
         None, description="CSV with lat_deg, lon_deg, height_m columns (replaces sampling)."
+    )
+    height_reference: Literal["ground", "ellipsoid"] = Field(
+        "ground",
+        description="What a receiver CSV's height_m is measured from: 'ground' = antenna "
+        "height above the ground surface (as height_m); 'ellipsoid' = absolute height in "
+        "the city's vertical datum.",
+    )
+    on_invalid: Literal["error", "drop"] = Field(
+        "error",
+        description="A CSV receiver inside a building or below the ground: 'error' = stop "
+        "naming its line (exit 2); 'drop' = leave it out and count it.",
     )
 
     _check_csv = field_validator("csv")(_existing_path)
@@ -516,7 +534,12 @@ def load_config(path: str | Path) -> RunConfig:
         if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
             data[section][key] = value if is_synthetic_city(value) else str(base / value)
 
-    for section, key in (("city", "source"), ("receivers", "csv"), ("orbits", "path")):
+    for section, key in (
+        ("city", "source"),
+        ("city", "terrain"),
+        ("receivers", "csv"),
+        ("orbits", "path"),
+    ):
         rebase(section, key)
     return parse_config(data, where=str(path))
 

@@ -15,14 +15,22 @@ The sampling rule and the edge margin are explained in ``docs/theory.md`` §8.
 
 Receiver height
 ---------------
-A receiver stands ``height_m`` (1.5 m, a handheld) above the local ground, taken as the
-base of the nearest building footprint (the model has no street terrain; NYC bases range
-0-12.5 m over the model).
+A receiver stands ``height_m`` (1.5 m, a handheld) above the local ground. In a city
+without ground triangles that is the base of the nearest building footprint (NYC bases
+range 0-12.5 m over the embedded model). In a city with a ground (a DEM terrain, a mesh
+scene's ground or terrain shapes, :mod:`hapsplan.city.terrain`) it is the ground surface
+straight under the receiver, and street points are those on the ground, not under any
+roof and at least ``clearance_m`` from every building (``docs/city.md`` §4). Heights in a
+receiver CSV mean the same (``height_reference="ground"``) unless they are declared
+absolute heights in the city's vertical datum (``"ellipsoid"``); a CSV receiver inside a
+building or below the ground is refused, or dropped and counted when asked
+(:func:`place_csv_receivers`).
 """
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +53,12 @@ __all__ = [
     "sample_street_receivers",
     "load_receivers_csv",
     "save_receivers_csv",
+    "read_receivers_csv",
+    "place_csv_receivers",
+    "CsvReceivers",
+    "ground_height_m",
+    "HEIGHT_REFERENCES",
+    "ON_INVALID",
 ]
 
 #: Default ROI: (lat [deg], lon [deg]) vertices of the Wall Street corridor.
@@ -84,6 +98,16 @@ DEFAULT_CLEARANCE_M = 2.0
 DEFAULT_HEIGHT_M = 1.5
 
 _CSV_COLUMNS = ("lat_deg", "lon_deg", "height_m")
+#: What a receiver CSV's ``height_m`` is measured from: the ground surface under the point
+#: (an antenna height, as ``[receivers] height_m``), or the city's vertical datum (absolute).
+HEIGHT_REFERENCES = ("ground", "ellipsoid")
+#: What to do with a CSV receiver inside a building or below the ground.
+ON_INVALID = ("error", "drop")
+#: A CSV receiver lower than the ground under it by more than this is below the ground [m]
+#: (the CSV files hapsplan writes round heights to 0.1 mm).
+_BELOW_GROUND_TOL_M = 1e-3
+#: Ground-surface street points are tested for a roof from this far above the ground [m].
+_ROOF_TEST_LIFT_M = 1e-2
 
 
 class ReceiverError(ValueError):
@@ -233,7 +257,7 @@ def sample_street_receivers(
     """
     if n < 0:
         raise ReceiverError(f"n must be non-negative, got {n}")
-    if not city.footprints_enu_m:
+    if not city.footprints_enu_m and not city.has_ground:
         raise ReceiverError(f"city {city.source} has no footprints to tell streets from buildings")
     if not isinstance(roi_enu_m, shapely.Polygon | shapely.MultiPolygon) or roi_enu_m.area <= 0:
         raise ReceiverError("roi_enu_m must be a polygon with positive area")
@@ -245,11 +269,13 @@ def sample_street_receivers(
             f"the ROI comes within {margin:.0f} m of the city model's edge, "
             f"closer than margin_m = {margin_m:g} m"
         )
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    if city.has_ground:
+        return _sample_on_ground(city, n, roi_enu_m, clearance_m, height_m, rng, max_batches)
     street = roi_enu_m.difference(city.footprint_union.buffer(clearance_m))
     # (A lower bound on the street area is enough here; holes count as street.)
     if street.area <= 0.0:
         raise ReceiverError(f"the ROI has no street area {clearance_m:g} m clear of buildings")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     shapely.prepare(roi_enu_m)
     # Courtyards (footprint holes) are not streets: test against the filled footprints.
     filled = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
@@ -278,8 +304,109 @@ def sample_street_receivers(
     return np.vstack(found)[:n] if found else np.zeros((0, 3))
 
 
+def ground_height_m(city: City, xy_enu_m: ArrayLike) -> NDArray[np.float64]:
+    """ENU up of the ground surface under each point [m].
+
+    Parameters
+    ----------
+    city : City
+        City model.
+    xy_enu_m : (N, 2) float
+        East, north [m] in the city frame.
+
+    Returns
+    -------
+    (N,) float
+        With ground triangles: the highest ground surface under the point, NaN where none
+        lies under it. Without: the base of the nearest footprint (the flat-ground rule of
+        :func:`sample_street_receivers`).
+
+    Raises
+    ------
+    ReceiverError
+        The city has neither ground triangles nor footprints.
+    """
+    xy = np.asarray(xy_enu_m, dtype=np.float64).reshape(-1, 2)
+    if city.has_ground:
+        return city.ground.ground_height_m(xy)
+    if not city.footprints_enu_m:
+        raise ReceiverError(
+            f"city {city.source} has neither ground triangles nor footprints to measure "
+            "receiver heights from; give absolute heights (height_reference = 'ellipsoid')"
+        )
+    filled = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
+    (_, nearest) = shapely.STRtree(filled).query_nearest(shapely.points(xy), all_matches=False)
+    return city.base_m[nearest]
+
+
+def _wall_tree(city: City) -> shapely.STRtree:
+    """STRtree of what receivers keep ``clearance_m`` from, in the ENU plane.
+
+    Prismatic cities: the filled footprints. Mesh cities: the outline of every building
+    (non-ground) triangle's vertical projection, whose union is the building shadow the
+    footprints of :mod:`hapsplan.city.shadow` are made of, so no footprints are needed.
+    """
+    if city.prismatic:
+        geoms = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
+    else:
+        tri = city.vertices_enu_m[city.faces[~city.ground_face]][:, :, :2]
+        geoms = shapely.linestrings(tri[:, [0, 1, 2, 0], :])
+    return shapely.STRtree(geoms)
+
+
+def _sample_on_ground(
+    city: City,
+    n: int,
+    roi: shapely.Polygon,
+    clearance_m: float,
+    height_m: float,
+    rng: np.random.Generator,
+    max_batches: int,
+) -> NDArray[np.float64]:
+    """Street points on a city's ground surface (see :func:`sample_street_receivers`).
+
+    Candidates uniform over the ROI's box, in batches; kept when inside the ROI, over a
+    ground triangle, with no building straight above the ground point (an upward ray
+    cast), and at least ``clearance_m`` horizontally from every building (an STRtree
+    nearest query); placed ``height_m`` above the ground.
+    """
+    rx0, ry0, rx1, ry1 = roi.bounds
+    shapely.prepare(roi)
+    tree = _wall_tree(city)
+    batch = int(min(max(4 * n, 256), 1_000_000))
+    found: list[NDArray[np.float64]] = []
+    got = 0
+    for _ in range(max_batches):
+        if got >= n:
+            break
+        xy = np.column_stack([rng.uniform(rx0, rx1, batch), rng.uniform(ry0, ry1, batch)])
+        xy = xy[shapely.contains_xy(roi, xy[:, 0], xy[:, 1])]
+        z = city.ground.ground_height_m(xy)
+        xy, z = xy[np.isfinite(z)], z[np.isfinite(z)]
+        open_sky = ~city.ground.building_above(np.column_stack([xy, z + _ROOF_TEST_LIFT_M]))
+        xy, z = xy[open_sky], z[open_sky]
+        if len(xy) == 0:
+            continue
+        near = tree.query_nearest(
+            shapely.points(xy), max_distance=max(clearance_m, 1e-9), all_matches=False
+        )
+        ok = np.ones(len(xy), dtype=bool)
+        ok[near[0]] = False  # (input, tree) index pairs closer than the clearance
+        found.append(np.column_stack([xy[ok], z[ok] + height_m]))
+        got += int(ok.sum())
+    if got < n:
+        raise ReceiverError(
+            f"only {got} of {n} street receivers were found on the ground of the ROI "
+            f"after {max_batches} batches"
+        )
+    return np.vstack(found)[:n] if found else np.zeros((0, 3))
+
+
 def load_receivers_csv(path: str | Path, origin_lla: ArrayLike) -> NDArray[np.float64]:
-    """Read receivers from a CSV file with header ``lat_deg,lon_deg,height_m``.
+    """Read receivers with absolute heights from a CSV file ``lat_deg,lon_deg,height_m``.
+
+    The ``height_reference = "ellipsoid"`` reading; :func:`place_csv_receivers` reads
+    heights above the ground and checks the receivers against a city.
 
     Parameters
     ----------
@@ -300,10 +427,35 @@ def load_receivers_csv(path: str | Path, origin_lla: ArrayLike) -> NDArray[np.fl
     ReceiverError
         Missing file, missing header columns, or a malformed row (naming the line).
     """
+    lla, _ = read_receivers_csv(path)
+    return lla_to_enu(lla, origin_lla)
+
+
+def read_receivers_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The rows of a receiver CSV file with header ``lat_deg,lon_deg,height_m``.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV file; other columns are ignored, blank lines skipped.
+
+    Returns
+    -------
+    lla : (n, 3) float
+        ``lat_deg`` [deg], ``lon_deg`` [deg], ``height_m`` [m] as written.
+    lines : (n,) int
+        The file line of each row (1 is the header).
+
+    Raises
+    ------
+    ReceiverError
+        Missing file, missing header columns, or a malformed row (naming the line).
+    """
     path = Path(path)
     if not path.is_file():
         raise ReceiverError(f"receiver file {path} does not exist")
     rows: list[tuple[float, float, float]] = []
+    lines: list[int] = []
     with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         header = [h.strip() for h in (reader.fieldnames or [])]
@@ -334,9 +486,122 @@ def load_receivers_csv(path: str | Path, origin_lla: ArrayLike) -> NDArray[np.fl
                     f"receiver file {path} line {line} has an invalid coordinate: {problem}"
                 )
             rows.append((lat, lon, h))
+            lines.append(line)
     if not rows:
         raise ReceiverError(f"receiver file {path} has no receivers")
-    return lla_to_enu(np.asarray(rows), origin_lla)
+    return np.asarray(rows, dtype=np.float64), np.asarray(lines, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class CsvReceivers:
+    """Receivers read from a CSV file and checked against a city.
+
+    Attributes
+    ----------
+    rx_enu_m : (n, 3) float
+        Receiver positions in the city frame [m].
+    dropped : int
+        Rows dropped as inside a building or below the ground (``on_invalid="drop"``).
+    first_dropped : str or None
+        Why the first dropped row was dropped (its line and the reason).
+    """
+
+    rx_enu_m: NDArray[np.float64]
+    dropped: int = 0
+    first_dropped: str | None = None
+
+
+def place_csv_receivers(
+    path: str | Path,
+    city: City,
+    *,
+    height_reference: str = "ground",
+    on_invalid: str = "error",
+) -> CsvReceivers:
+    """Receivers from a CSV file, placed in a city and checked against its buildings.
+
+    ``height_m`` is the antenna height above the ground surface under the point
+    (``height_reference="ground"``, :func:`ground_height_m`), as ``[receivers]
+    height_m`` is for sampled receivers, or the absolute height in the city's vertical
+    datum (``"ellipsoid"``, as :func:`load_receivers_csv`). A receiver is invalid when it
+    is inside a building (in a prismatic city: inside a footprint below its roof; in a
+    mesh city: a building triangle straight above it), more than 1 mm below the ground
+    surface, or, in a city with ground triangles, not over the ground.
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV file ``lat_deg,lon_deg,height_m``.
+    city : City
+        The city the receivers stand in.
+    height_reference : {"ground", "ellipsoid"}
+        What ``height_m`` is measured from.
+    on_invalid : {"error", "drop"}
+        Refuse the file at the first invalid row, or drop invalid rows and count them.
+
+    Returns
+    -------
+    CsvReceivers
+
+    Raises
+    ------
+    ReceiverError
+        A malformed file, the first invalid row (naming its line, with ``"error"``), or
+        no valid row left (with ``"drop"``).
+    """
+    if height_reference not in HEIGHT_REFERENCES:
+        raise ReceiverError(f"height_reference must be one of {', '.join(HEIGHT_REFERENCES)}")
+    if on_invalid not in ON_INVALID:
+        raise ReceiverError(f"on_invalid must be one of {', '.join(ON_INVALID)}")
+    lla, lines = read_receivers_csv(path)
+    if height_reference == "ellipsoid":
+        rx = lla_to_enu(lla, city.origin_lla)
+        ground = _ground_or_nan(city, rx[:, :2])
+    else:
+        flat = np.column_stack([lla[:, :2], np.full(len(lla), city.origin_lla[2])])
+        xy = lla_to_enu(flat, city.origin_lla)[:, :2]
+        ground = ground_height_m(city, xy)
+        rx = np.column_stack([xy, ground + lla[:, 2]])
+    why = _invalid_reasons(city, rx, ground)
+    bad = np.flatnonzero(why != "")
+    if len(bad) == 0:
+        return CsvReceivers(rx)
+    first = f"receiver file {path} line {lines[bad[0]]} {why[bad[0]]}"
+    if on_invalid == "error":
+        raise ReceiverError(first)
+    if len(bad) == len(rx):
+        raise ReceiverError(f"receiver file {path} has no valid receiver (first: {first})")
+    keep = np.ones(len(rx), dtype=bool)
+    keep[bad] = False
+    return CsvReceivers(rx[keep], dropped=len(bad), first_dropped=first)
+
+
+def _ground_or_nan(city: City, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The ground under each point, NaN where the city has no way to tell."""
+    if not city.has_ground and not city.footprints_enu_m:
+        return np.full(len(xy), np.nan)
+    return ground_height_m(city, xy)
+
+
+def _invalid_reasons(city: City, rx: NDArray[np.float64], ground: NDArray[np.float64]):
+    """Per receiver: why it is invalid, or ``""`` ((n,) str)."""
+    why = np.full(len(rx), "", dtype=object)
+    if city.has_ground:
+        why[np.isnan(ground)] = "is not over the ground surface of the city"
+    with np.errstate(invalid="ignore"):
+        below = rx[:, 2] < ground - _BELOW_GROUND_TOL_M
+    why[(why == "") & below] = "is below the ground surface"
+    inside = np.zeros(len(rx), dtype=bool)
+    if city.prismatic and city.footprints_enu_m:
+        filled = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
+        rx_i, fp_i = shapely.STRtree(filled).query(shapely.points(rx[:, :2]), predicate="within")
+        z, base = rx[rx_i, 2], city.base_m[fp_i]
+        hit = (z < base + city.heights_m[fp_i]) & (z >= base - _BELOW_GROUND_TOL_M)
+        inside[rx_i[hit]] = True
+    elif not city.prismatic:
+        inside = city.ground.building_above(rx)
+    why[(why == "") & inside] = "is inside a building"
+    return np.asarray(why, dtype=str)
 
 
 def save_receivers_csv(path: str | Path, rx_enu_m: ArrayLike, origin_lla: ArrayLike) -> None:

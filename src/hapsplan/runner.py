@@ -84,8 +84,9 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
     ``hapsplan report``), so a relative input path would name the wrong file there.
     """
     updates = {}
-    for section, key in (("city", "source"), ("receivers", "csv"), ("orbits", "path")):
-        sub = getattr(config, section)
+    inputs = (("city", "source"), ("city", "terrain"), ("receivers", "csv"), ("orbits", "path"))
+    for section, key in inputs:
+        sub = updates.get(section, getattr(config, section))
         value = getattr(sub, key)
         if value is not None and not Path(value).is_absolute():
             updates[section] = sub.model_copy(update={key: Path(value).resolve()})

@@ -42,6 +42,7 @@ from hapsplan.city.mitsuba import load_mitsuba
 from hapsplan.city.osm import load_osm
 from hapsplan.city.records import FootprintSet, LoadReport, MeshScene
 from hapsplan.city.shadow import mesh_footprints
+from hapsplan.city.terrain import GroundModel, TerrainMesh, footprint_base_m, ground_faces
 from hapsplan.city.wall_street import load_wall_street
 from hapsplan.visibility import (
     GRAZE_TOLERANCE_M,
@@ -80,6 +81,10 @@ class City:
     prismatic : bool
         True when the mesh is exactly the extrusion of the footprints (2.5D); only then is
         the grazing erosion of :mod:`hapsplan.visibility` applied.
+    ground_face : (F,) bool, optional
+        True for ground triangles (a terrain mesh, a scene's named ground): occluders that
+        receivers stand on (:mod:`hapsplan.city.terrain`). None means no ground triangles:
+        the ground is flat at the base of each building (``docs/city.md`` §4).
     """
 
     origin_lla: np.ndarray
@@ -91,6 +96,7 @@ class City:
     source: str
     load_report: LoadReport
     prismatic: bool = True
+    ground_face: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         def frozen(name: str, value: Any, dtype: Any, shape: tuple[int, ...] | None) -> None:
@@ -105,6 +111,10 @@ class City:
         frozen("faces", self.faces, np.int64, (-1, 3))
         frozen("base_m", self.base_m, np.float64, (-1,))
         frozen("heights_m", self.heights_m, np.float64, (-1,))
+        ground = np.zeros(len(self.faces), bool) if self.ground_face is None else self.ground_face
+        frozen("ground_face", ground, bool, (-1,))
+        if len(self.ground_face) != len(self.faces):
+            raise CityError(f"{self.source}: ground_face needs one flag per triangle")
         object.__setattr__(self, "footprints_enu_m", tuple(self.footprints_enu_m))
         if len(self.base_m) != len(self.footprints_enu_m) or len(self.heights_m) != len(
             self.footprints_enu_m
@@ -149,8 +159,21 @@ class City:
                 self.footprints_enu_m, self.base_m, self.heights_m, GRAZE_TOLERANCE_M
             )
             v, f = extrude_prisms(fps, base, height)
+            if self.has_ground:
+                ground_f = self.faces[self.ground_face]
+                v, f = np.vstack([v, self.vertices_enu_m]), np.vstack([f, ground_f + len(v)])
             return OcclusionEngine(v, f)
         return OcclusionEngine(self.vertices_enu_m, self.faces)
+
+    @property
+    def has_ground(self) -> bool:
+        """True when the city has ground triangles (terrain) for receivers to stand on."""
+        return bool(self.ground_face.any())
+
+    @cached_property
+    def ground(self) -> GroundModel:
+        """Vertical ray casts against the ground and the buildings, built on first use."""
+        return GroundModel(self.vertices_enu_m, self.faces, self.ground_face)
 
     # ---------------------------------------------------------------- LOS
 
@@ -303,9 +326,8 @@ class City:
             footprints, if so) are added to the load report.
         """
         notes: list[str] = []
-        footprints, base, height = mesh_footprints(
-            scene.vertices_enu_m, scene.faces, scene.ground_face, notes
-        )
+        ground = ground_faces(scene.vertices_enu_m, scene.faces, scene.ground_face)
+        footprints, base, height = mesh_footprints(scene.vertices_enu_m, scene.faces, ground, notes)
         return cls(
             origin_lla=scene.origin_lla,
             vertices_enu_m=scene.vertices_enu_m,
@@ -316,6 +338,60 @@ class City:
             source=scene.source,
             load_report=replace(scene.load_report, notes=scene.load_report.notes + tuple(notes)),
             prismatic=False,
+            ground_face=ground,
+        )
+
+    def on_terrain(self, terrain: TerrainMesh) -> City:
+        """This city standing on a terrain mesh (a DEM, :func:`~hapsplan.city.terrain.load_dem`).
+
+        The terrain's triangles join the mesh as ground (occluders that receivers stand
+        on). A prismatic city's buildings are extruded again from the lowest terrain point
+        under each footprint (:func:`~hapsplan.city.terrain.footprint_base_m`), keeping
+        each building's height above its base; a mesh city keeps its buildings as they are.
+
+        Parameters
+        ----------
+        terrain : TerrainMesh
+            In this city's ENU frame (the same ``origin_lla``).
+
+        Returns
+        -------
+        City
+
+        Raises
+        ------
+        CityError
+            The terrain's origin differs from the city's, or a building has no terrain
+            under its footprint.
+        """
+        if not np.allclose(terrain.origin_lla, self.origin_lla, rtol=0.0, atol=1e-9):
+            raise CityError(f"{terrain.source} is not in the frame of {self.source}")
+        t_faces = np.arange(len(terrain.faces))
+        t_ground = GroundModel(terrain.vertices_enu_m, terrain.faces, np.ones_like(t_faces, bool))
+        note = f"standing on {terrain.source}"
+        if self.prismatic:
+            base = footprint_base_m(list(self.footprints_enu_m), t_ground, terrain)
+            if np.any(np.isnan(base)):
+                k = int(np.flatnonzero(np.isnan(base))[0])
+                raise CityError(
+                    f"{terrain.source} does not reach under building {k} of {self.source}"
+                )
+            v, f = extrude_prisms(list(self.footprints_enu_m), base, self.heights_m)
+            b_ground = np.zeros(len(f), bool)
+        else:
+            v, f, b_ground = self.vertices_enu_m, self.faces, self.ground_face
+            base = self.base_m
+        return City(
+            origin_lla=self.origin_lla,
+            vertices_enu_m=np.vstack([v, terrain.vertices_enu_m]),
+            faces=np.vstack([f, terrain.faces + len(v)]),
+            footprints_enu_m=self.footprints_enu_m,
+            base_m=base,
+            heights_m=self.heights_m,
+            source=f"{self.source} {note}",
+            load_report=replace(self.load_report, notes=self.load_report.notes + (note,)),
+            prismatic=self.prismatic,
+            ground_face=np.concatenate([b_ground, np.ones(len(terrain.faces), bool)]),
         )
 
     @classmethod
