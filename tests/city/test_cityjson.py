@@ -327,8 +327,7 @@ def _config(tmp_path: Path, city: Path) -> Path:
     roi = ", ".join(f"[{a:.8f}, {o:.8f}]" for a, o in zip(lat, lon, strict=True))
     path = tmp_path / "cj.toml"
     path.write_text(
-        f'[city]\nsource = "{city}"\nmargin_m = 2.0\nroi_lla = [{roi}]\n'
-        "[receivers]\ncount = 10\n"
+        f'[city]\nsource = "{city}"\nmargin_m = 2.0\nroi_lla = [{roi}]\n[receivers]\ncount = 10\n'
     )
     return path
 
