@@ -3,10 +3,10 @@
 A :class:`City` holds the occluders of the LOS test as a triangle mesh in the local
 east-north-up frame of ``origin_lla`` [m], and, for 2.5D models (extruded footprints, LOD1),
 the footprints with their base and roof heights. The file formats live in one module each
-(:mod:`~hapsplan.city.geojson`, :mod:`~hapsplan.city.osm`, :mod:`~hapsplan.city.mesh`,
-:mod:`~hapsplan.city.mitsuba`, :mod:`~hapsplan.city.wall_street`); each returns a
-:class:`~hapsplan.city.records.FootprintSet` or :class:`~hapsplan.city.records.MeshScene`,
-and the ``City.from_*`` constructors here turn that record into a city. The loaders never
+(:mod:`~hapsplan.city.geojson`, :mod:`~hapsplan.city.osm`, :mod:`~hapsplan.city.cityjson`,
+:mod:`~hapsplan.city.mesh`, :mod:`~hapsplan.city.mitsuba`, :mod:`~hapsplan.city.wall_street`);
+each returns a :class:`~hapsplan.city.records.FootprintSet` or
+:class:`~hapsplan.city.records.MeshScene`, and the ``City.from_*`` constructors here turn that record into a city. The loaders never
 import this module, so the dependency is one-way.
 
 Vertical datum
