@@ -6,8 +6,8 @@ the footprints with their base and roof heights. The file formats live in one mo
 (:mod:`~hapsplan.city.geojson`, :mod:`~hapsplan.city.osm`, :mod:`~hapsplan.city.cityjson`,
 :mod:`~hapsplan.city.mesh`, :mod:`~hapsplan.city.mitsuba`, :mod:`~hapsplan.city.wall_street`);
 each returns a :class:`~hapsplan.city.records.FootprintSet` or
-:class:`~hapsplan.city.records.MeshScene`, and the ``City.from_*`` constructors here turn that record into a city. The loaders never
-import this module, so the dependency is one-way.
+:class:`~hapsplan.city.records.MeshScene`, and the ``City.from_*`` constructors here turn
+that record into a city. The loaders never import this module, so the dependency is one-way.
 
 Vertical datum
 --------------
