@@ -361,7 +361,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         if args.debug:
             raise
-        message = str(exc).strip() or exc.__class__.__name__
+        message = " ".join((str(exc).strip() or exc.__class__.__name__).split())
+        if not message.endswith((".", "?", "!")):
+            message += "."  # every error is one whole sentence
         print(f"hapsplan: {message}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
