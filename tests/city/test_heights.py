@@ -402,3 +402,18 @@ def test_real_osm_extracts_keep_every_building(tmp_path, name, loaded, levels, s
     assert rep.warning() is not None  # most heights are assumed, and the user is told
     old_rule = City.from_osm(path, default_height_m=None, levels_by_type={})
     assert old_rule.load_report.loaded == levels  # what the old loader kept
+
+
+def test_sweep_workers_key_their_city_cache_on_every_key_the_loader_reads():
+    """A sweep over default_height_m (or any [city] key build reads) must not reuse a city
+    loaded with another value."""
+    import inspect
+    import re
+
+    from hapsplan import build
+    from hapsplan.sweep import worker
+
+    source = inspect.getsource(build.load_city) + inspect.getsource(build._height_rule)
+    read = set(re.findall(r"\bcc\.([a-z_]+)", source))
+    assert read, "build.load_city no longer reads cc.<key>"
+    assert read <= set(worker._CITY_LOAD_FIELDS), read - set(worker._CITY_LOAD_FIELDS)

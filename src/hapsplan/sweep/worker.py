@@ -35,6 +35,10 @@ _CITY_LOAD_FIELDS = frozenset(
         "ground_property",
         "height_units",
         "metres_per_level",
+        "default_height_m",
+        "default_height_by_type",
+        "crs",
+        "terrain",
         "seed",
         "extent_m",
     }
