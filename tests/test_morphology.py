@@ -450,3 +450,29 @@ def test_sweep_keeps_the_source_and_builds_one_city_per_seed(tmp_path):
     cities = [_shared_scenario(r.config).city for r in sweep.runs]
     for city, seed in zip(cities, (0, 1), strict=True):
         np.testing.assert_array_equal(city.heights_m, City.itu_p1410("urban", seed=seed).heights_m)
+
+
+def test_a_run_report_draws_the_roi_its_receivers_were_drawn_in(tmp_path, monkeypatch):
+    from hapsplan import report
+    from hapsplan.receivers import WALL_STREET_ROI_LLA
+    from hapsplan.scenario import Scenario
+
+    config = parse_config({"city": {"source": "itu-p1410:urban"}, "receivers": {"count": 5}})
+    scenario = Scenario.from_config(config)
+    seen = {}
+
+    class Drawn(Exception):
+        pass
+
+    def capture(*args, roi_lla=None, **kwargs):
+        seen["roi_lla"] = roi_lla
+        raise Drawn
+
+    monkeypatch.setattr(report, "build_figures", capture)
+    with pytest.raises(Drawn):
+        report.write_all(tmp_path, scenario=scenario, summary={}, config=config)
+    # The model's interior less the margin, not the Wall Street corridor.
+    np.testing.assert_array_equal(seen["roi_lla"], scenario.provenance["roi_lla"])
+    assert len(seen["roi_lla"]) != len(WALL_STREET_ROI_LLA) or not np.allclose(
+        seen["roi_lla"], WALL_STREET_ROI_LLA
+    )

@@ -241,9 +241,11 @@ def load_itu_p1410(
     heights = np.maximum(rng.rayleigh(scale=env.gamma_m, size=n * n), MIN_BUILDING_HEIGHT_M)
     report = LoadReport(
         loaded=n * n,
+        heights_from_tag=n * n,  # every height is the model's own draw, none assumed
         notes=(
             f"alpha={env.alpha:g}, beta={env.beta_per_km2:g}/km^2, gamma={env.gamma_m:g} m; "
-            f"W={width:.2f} m, S={env.street_width_m:.2f} m",
+            f"W={width:.2f} m, S={env.street_width_m:.2f} m; heights drawn from "
+            f"Rayleigh({env.gamma_m:g} m)",
         ),
     )
     return FootprintSet(
