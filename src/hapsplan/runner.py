@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from hapsplan import __version__, export, report
-from hapsplan.config import RunConfig, to_commented_toml
+from hapsplan.config import RunConfig, is_synthetic_city, to_commented_toml
 from hapsplan.rundir import (
     CHECKPOINT,
     CONFIG,
@@ -88,6 +88,8 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
     for section, key in inputs:
         sub = updates.get(section, getattr(config, section))
         value = getattr(sub, key)
+        if is_synthetic_city(value):  # "itu-p1410:<environment>" names no file
+            continue
         if value is not None and not Path(value).is_absolute():
             updates[section] = sub.model_copy(update={key: Path(value).resolve()})
     return config.model_copy(update=updates) if updates else config

@@ -254,7 +254,8 @@ def write_all(
     want_report = config is None or config.output.report
     history_path = run_dir / rundir.HISTORY
     history = read_history(history_path) if history_path.exists() else None
-    roi = _roi_of(config)
+    # the ROI the scenario's receivers were drawn in (a city file's interior, say), if known
+    roi = scenario.provenance.get("roi_lla") or _roi_of(config)
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
     for stem, fig in build_figures(scenario, summary, history, roi_lla=roi).items():
