@@ -96,7 +96,11 @@ def write_delft(path: Path, **overrides) -> Path:
             "type": "Building",
             "geometry": [{"type": "Solid", "lod": 1, "boundaries": [[[r] for r in b]]}],
         },
-        "C": {"type": "Building", "children": ["C-1"]},
+        "C": {  # as in the 3D BAG: a LoD0 footprint on the parent, the solids on its part
+            "type": "Building",
+            "children": ["C-1"],
+            "geometry": [{"type": "MultiSurface", "lod": "0", "boundaries": [c[0]]}],
+        },
         "C-1": {
             "type": "BuildingPart",
             "parents": ["C"],
@@ -128,6 +132,10 @@ def write_delft(path: Path, **overrides) -> Path:
             "geometry": [{"type": "CompositeSurface", "lod": "1", "boundaries": [ground]}],
         },
         "tree": {"type": "SolitaryVegetationObject", "geometry": []},
+        "lamp": {
+            "type": "CityFurniture",
+            "geometry": [{"type": "GeometryInstance", "template": 0, "boundaries": [0]}],
+        },
     }
     ints = np.round(np.asarray(verts, dtype=float) / SCALE).astype(int)
     doc = {
@@ -159,7 +167,10 @@ def test_report_counts_buildings_and_skips(delft):
     rep = delft.load_report
     # A, B, C (through its part C-1) and the canopy D; E has only LoD0.
     assert rep.loaded == 4 and rep.heights_from_tag == 4
-    assert rep.skipped == {"only LoD0 geometry": 1}
+    assert rep.skipped == {
+        "only LoD0 geometry": 1,
+        "geometry template (GeometryInstance) not read": 1,
+    }
     assert rep.notes[0] == "1 SolitaryVegetationObject objects left out"
     # 6 + 6 box faces as 12 + 12 triangles, the house 2 + 2 + 2 + 3 + 3 + 2 + 2, the
     # canopy with a hole 8, the terrain 2.
@@ -310,7 +321,7 @@ def test_real_lod2_samples_load_whole():
     rot = City.from_cityjson(DATA / "rotterdam_one.city.json")
     assert rot.load_report.loaded == 1
     assert rot.load_report.notes == (
-        "1 surfaces without area or not planar enough were not triangulated",
+        "1 surfaces without area were not triangulated",
     )  # the file's surface [8, 8, 18, 18] has no area
     assert rot.heights_m[0] == pytest.approx(15.311, abs=1e-3)
     # Straight down onto the roof is blocked; beside the building it is not.

@@ -131,7 +131,9 @@ def load_cityjson(
     (LoD1 blocks, LoD2 roofs); an object with only LoD0 (a footprint without height) or
     no geometry, or whose surfaces all fail to triangulate, is skipped and counted. Terrain
     (``TINRelief``) and ground-level objects (roads, land use, water) are flagged as ground;
-    vegetation and geometry templates are left out (named in the notes).
+    vegetation is left out (named in the notes), and objects whose only geometry is a
+    template (``GeometryInstance``) are skipped and counted. A parent whose own geometry is
+    only LoD0 (as in the 3D BAG) is represented by its parts.
 
     Parameters
     ----------
@@ -207,15 +209,16 @@ def load_cityjson(
             ignored[str(kind)] = ignored.get(str(kind), 0) + 1
             continue
         geoms = [g for g in obj.get("geometry") or [] if isinstance(g, dict)]
-        if not geoms and obj.get("children"):
-            continue  # a parent whose parts carry the geometry
         chosen = _pick_lod(geoms)
         if chosen is None:
-            reason = (
-                "only LoD0 geometry"
-                if any(_lod(g) < 1.0 for g in geoms)
-                else "no LoD1/LoD2 geometry"
-            )
+            if obj.get("children"):
+                continue  # a parent (e.g. with a LoD0 footprint) whose parts carry the solids
+            if any(g.get("type") == "GeometryInstance" for g in geoms):
+                reason = "geometry template (GeometryInstance) not read"
+            elif any(0.0 <= _lod(g) < 1.0 for g in geoms):
+                reason = "only LoD0 geometry"
+            else:
+                reason = "no LoD1/LoD2 geometry"
             count_skip(skipped, reason)
             continue
         for g in chosen:
@@ -230,10 +233,7 @@ def load_cityjson(
     if flat_idx.size == 0 or flat_idx.min() < 0 or flat_idx.max() >= len(xyz):
         raise CityError(f"city file {path} has a surface that indexes a vertex that does not exist")
     tri_v, tri_surface, n_bad = _triangulate(surfaces, xyz)
-    if n_bad:
-        ignored_note = f"{n_bad} surfaces without area or not planar enough were not triangulated"
-    else:
-        ignored_note = ""
+    ignored_note = f"{n_bad} surfaces without area were not triangulated" if n_bad else ""
     if len(tri_surface) == 0:
         raise CityError(f"city file {path} has no surface with an area")
     # Objects whose surfaces all failed.
