@@ -342,11 +342,12 @@ def ground_height_m(city: City, xy_enu_m: ArrayLike) -> NDArray[np.float64]:
 def _wall_tree(city: City) -> shapely.STRtree:
     """STRtree of what receivers keep ``clearance_m`` from, in the ENU plane.
 
-    Prismatic cities: the filled footprints. Mesh cities: the outline of every building
+    The filled footprints (courtyards are not streets) when the city has footprints;
+    otherwise (a mesh too large for derived footprints) the outline of every building
     (non-ground) triangle's vertical projection, whose union is the building shadow the
-    footprints of :mod:`hapsplan.city.shadow` are made of, so no footprints are needed.
+    footprints of :mod:`hapsplan.city.shadow` are made of.
     """
-    if city.prismatic:
+    if city.footprints_enu_m:
         geoms = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
     else:
         tri = city.vertices_enu_m[city.faces[~city.ground_face]][:, :, :2]

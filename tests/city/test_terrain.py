@@ -4,6 +4,7 @@ near a wall, heights above the ground read as such, the terrain occluding low so
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -103,9 +104,11 @@ def test_mitsuba_terrain_is_ground_and_receivers_stand_on_the_slope(sloped_scene
 
 
 def test_mesh_receivers_keep_clearance_without_footprints(sloped_scene):
-    # Clearance from the building triangles, not from derived footprints: a larger
-    # clearance moves every receiver at least that far from the walls.
-    city = City.from_mitsuba(sloped_scene, ORIGIN)
+    # A mesh too large for derived footprints: clearance from the building triangles; a
+    # larger clearance moves every receiver at least that far from the walls.
+    city = dataclasses.replace(
+        City.from_mitsuba(sloped_scene, ORIGIN), footprints_enu_m=(), base_m=[], heights_m=[]
+    )
     rx = sample_street_receivers(
         city, 300, box(-95, -95, 95, 95), clearance_m=12.0, margin_m=0.0, seed=4
     )
