@@ -15,7 +15,9 @@ Heights are relative: the ENU up of a building base is the ground elevation of t
 (for NYC: NAVD88 feet converted to metres, placed as if it were ellipsoidal height at the
 origin). The ~32 m NAVD88-ellipsoid offset in New York shifts the whole model and its
 receivers together, so it does not change any LOS answer. Receivers stand on the local
-ground of the model (:mod:`hapsplan.receivers`). Terrain between buildings is not modelled.
+ground of the model (:mod:`hapsplan.receivers`): the triangles flagged in ``ground_face``
+(a DEM terrain, :meth:`City.on_terrain`, or a scene's ground), else the base of the
+nearest building (``docs/city.md`` §4).
 """
 
 from __future__ import annotations
