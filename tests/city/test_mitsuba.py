@@ -44,7 +44,8 @@ def test_mitsuba_scene(tmp_path, ray_sample):
     xml = tmp_path / "scene.xml"
     xml.write_text(MITSUBA)
     city = City.from_mitsuba(xml, ORIGIN)
-    assert city.n_buildings == 3
+    assert city.n_buildings == 2  # a and b; the ground rectangle is noted, not a building
+    assert city.load_report.notes[0] == "1 ground/terrain shape(s) kept as ground"
     assert city.load_report.skipped == {"unsupported shape type 'sphere'": 1}
     ref = City.from_footprints([box(10, -20, 30, 20), box(-65, -5, -35, 5)], [25.0, 60.0], ORIGIN)
     # The ground rectangle (z = 0, 400 m square) is an occluder but not a footprint.

@@ -89,6 +89,8 @@ def test_mitsuba_terrain_is_ground_and_receivers_stand_on_the_slope(sloped_scene
     city = City.from_mitsuba(sloped_scene, ORIGIN)
     assert city.has_ground and city.ground_face.sum() == 2 * 20 * 20
     assert len(city.footprints_enu_m) == 9  # the terrain is no building
+    assert city.load_report.loaded == 9
+    assert "1 ground/terrain shape(s) kept as ground" in city.load_report.notes
     roi = box(-95, -95, 95, 95)
     rx = sample_street_receivers(city, 400, roi, clearance_m=2.0, height_m=1.5, margin_m=0.0)
     assert rx.shape == (400, 3)

@@ -227,6 +227,7 @@ def mesh_scene(
     *,
     loaded: int,
     skipped: dict[str, int] | None = None,
+    notes: tuple[str, ...] = (),
 ) -> MeshScene:
     """Merge mesh parts ``(vertices, faces, is_ground)`` into one :class:`MeshScene`.
 
@@ -249,5 +250,5 @@ def mesh_scene(
         ground_face=ground_face,
         origin_lla=origin,
         source=source,
-        load_report=LoadReport(loaded=loaded, skipped=skipped or {}),
+        load_report=LoadReport(loaded=loaded, skipped=skipped or {}, notes=notes),
     )

@@ -43,7 +43,8 @@ def load_mitsuba(path: str | Path, origin_lla: ArrayLike) -> MeshScene:
     Returns
     -------
     MeshScene
-        One part per shape; the city built from it is not prismatic.
+        One part per shape; the city built from it is not prismatic. Its load report
+        counts the building shapes as loaded and notes the ground/terrain shapes.
 
     Raises
     ------
@@ -99,13 +100,15 @@ def load_mitsuba(path: str | Path, origin_lla: ArrayLike) -> MeshScene:
     if not parts:
         raise CityError(f"city file {path} has no mesh shapes")
     n_tri = sum(len(p[1]) for p in parts)
+    n_ground = sum(p[2] for p in parts)
     return mesh_scene(
         parts,
         origin,
         f"mitsuba:{path} ({len(parts)} shapes, {n_tri} triangles)",
         path,
-        loaded=len(parts),
+        loaded=len(parts) - n_ground,
         skipped=skipped,
+        notes=(f"{n_ground} ground/terrain shape(s) kept as ground",) if n_ground else (),
     )
 
 
