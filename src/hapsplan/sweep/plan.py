@@ -29,7 +29,7 @@ __all__ = ["Sweep", "SweepRun", "load_sweep", "run_id"]
 
 _TOP_KEYS = ("base", "grid", "sweep")
 _SWEEP_KEYS = ("out", "figures", "workers")
-_PATH_KEYS = ("city.source", "receivers.csv", "orbits.path")
+_PATH_KEYS = ("city.source", "city.terrain", "receivers.csv", "orbits.path")
 
 
 @dataclass(frozen=True)
