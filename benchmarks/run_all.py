@@ -7,9 +7,9 @@ Usage::
     python benchmarks/run_all.py --only los,crlb
 
 Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling``, ``positioning``,
-``footprint_load`` (see each ``bench_*.py``). Every benchmark prints its table; the headline
-figures are collected in ``results/summary.md`` (the table the main README quotes), next to
-one CSV per benchmark and ``results/scaling.png``.
+``footprint_load``, ``mitsuba_load`` (see each ``bench_*.py``). Every benchmark prints its
+table; the headline figures are collected in ``results/summary.md`` (the table the main
+README quotes), next to one CSV per benchmark and ``results/scaling.png``.
 """
 
 from __future__ import annotations
@@ -25,12 +25,22 @@ import bench_crlb  # noqa: E402
 import bench_footprint_load  # noqa: E402
 import bench_full_run  # noqa: E402
 import bench_los  # noqa: E402
+import bench_mitsuba_load  # noqa: E402
 import bench_optimizer  # noqa: E402
 import bench_positioning  # noqa: E402
 import bench_scaling  # noqa: E402
 from _util import RESULTS_DIR, fmt, machine, table  # noqa: E402
 
-BENCHMARKS = ("los", "crlb", "optimizer", "full_run", "scaling", "positioning", "footprint_load")
+BENCHMARKS = (
+    "los",
+    "crlb",
+    "optimizer",
+    "full_run",
+    "scaling",
+    "positioning",
+    "footprint_load",
+    "mitsuba_load",
+)
 
 
 def summary_rows(results: dict) -> list[dict]:
@@ -84,6 +94,17 @@ def summary_rows(results: dict) -> list[dict]:
                 "baseline": f"shapely + trimesh extrude_polygon {r['baseline_s']:.2f} s",
                 "ratio": fmt(r["ratio"]),
                 "goal": "a few s, > 1",
+            }
+        )
+    for r in results.get("mitsuba_load", []):
+        rows.append(
+            {
+                "benchmark": f"load Mitsuba {r['scene']} ({r['ply_files']:,} PLY files, "
+                f"{r['triangles']:,} triangles) + Embree scene",
+                "hapsplan": f"{r['hapsplan_s']:.2f} s",
+                "baseline": f"trimesh per file {r['trimesh_per_file_s']:.2f} s",
+                "ratio": fmt(r["ratio"]),
+                "goal": "about 1 s, > 1",
             }
         )
     full = results.get("full_run")
@@ -171,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         "scaling": bench_scaling,
         "positioning": bench_positioning,
         "footprint_load": bench_footprint_load,
+        "mitsuba_load": bench_mitsuba_load,
     }
     t0 = time.perf_counter()
     results = {name: modules[name].main(args.quick) for name in chosen}
