@@ -7,6 +7,9 @@ Rows:
 
 * ``ml``, ``wls``, ``naive``: :func:`hapsplan.positioning.simulate_positioning` with that one
   estimator (``ml`` includes the least-squares fits it starts from), error draws included;
+* ``simulate``: one configuration of ``hapsplan simulate`` (:func:`hapsplan.simulate.
+  simulate_count`: links from the scenario, all three estimators, closed forms), on the default
+  scene with 20 receivers and three HAPS;
 * baselines, on a subset of the same draws, in a Python loop over receiver-trials: for ``wls``
   and ``naive`` the mean-corrected WLS by Gauss-Newton with one ``numpy.linalg.lstsq`` per
   receiver-trial and iteration; for ``ml`` ``scipy.optimize.minimize`` (BFGS) of the exact
@@ -26,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _util import best_of_pair, table, write_csv  # noqa: E402
+from _util import best_of, best_of_pair, table, write_csv  # noqa: E402
 
 
 def workload(n_rx: int = 20, n_links: int = 9, seed: int = 0):
@@ -143,7 +146,36 @@ def run(quick: bool = False) -> list[dict]:
                 "check": f"ll >= BFGS in {ml_not_worse:.1%}" if is_ml else f"max diff {diff:.1e} m",
             }
         )
+    rows.append(simulate_row(n_trials, repeat))
     return rows
+
+
+def simulate_row(n_trials: int, repeat: int) -> dict:
+    """``hapsplan simulate`` for one configuration: the default Wall Street scene (20
+    receivers) with three HAPS, all three estimators, links built from the scenario."""
+    from hapsplan.scenario import Scenario
+    from hapsplan.simulate import simulate_count
+
+    sc = Scenario.wall_street(receivers={"count": 20})
+    haps = [[40.707, -74.009, 20_000.0], [40.70, -74.0, 19_000.0], [40.712, -74.02, 21_000.0]]
+    simulate_count(sc, haps, 2, np.random.SeedSequence(0))  # caches the scenario's geometry
+    row = {}
+
+    def fn():
+        row.update(simulate_count(sc, haps, n_trials, np.random.SeedSequence(1)))
+
+    t = best_of(fn, repeat)
+    return {
+        "estimator": "simulate (ml+wls+naive)",
+        "receivers": sc.n_receivers,
+        "trials": n_trials,
+        "links": "9-10 sat + 3 HAPS",
+        "hapsplan_rx_trials_s": n_trials * sc.n_receivers / t,
+        "baseline": "-",
+        "baseline_rx_trials_s": float("nan"),
+        "ratio": float("nan"),
+        "check": f"WLS MC/closed form {row['wls_rmse_mean_m'] / row['wls_closed_form_mean_m']:.3f}",
+    }
 
 
 def main(quick: bool = False) -> list[dict]:

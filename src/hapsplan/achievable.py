@@ -467,21 +467,33 @@ def system_bias_sums(
     )
 
 
-def naive_bias_from_sums(sums: ArrayLike, bias_sums: ArrayLike, n_links: ArrayLike) -> NaiveError:
-    """:func:`naive_bias_m` with ``w = 1 / V`` from per-system summaries, for batches.
+def naive_bias_from_sums(
+    sums: ArrayLike,
+    bias_sums: ArrayLike,
+    n_links: ArrayLike,
+    variance_sums: ArrayLike | None = None,
+) -> NaiveError:
+    """:func:`naive_bias_m` from per-system summaries, for batches.
 
     ``bias = -S^-1 sum_s (sum_{k in s} w mu u - ubar_s sum_{k in s} w mu)`` with ``S`` of eq.
-    (1) and ``rms = sqrt(|bias|^2 + tr S^-1)`` (the covariance ``S^-1`` holds for ``w = 1 / V``
-    only).
+    (1) of the weights ``w``, and ``rms = sqrt(|bias|^2 + tr cov)``. For ``w = 1 / V`` the
+    covariance is ``S^-1``; for other weights it is ``S^-1 M S^-1`` with
+
+        M = sum_s (A'_s - ubar_s b'_s^T - b'_s ubar_s^T + c'_s ubar_s ubar_s^T),
+
+    ``(c', b', A')`` the ten-number summaries of the links with weights ``V w^2``
+    (``variance_sums``), which add over link sets like the others.
 
     Parameters
     ----------
     sums : (..., S, 10) float
-        :func:`system_fisher_sums` with weights ``1 / V``.
+        :func:`system_fisher_sums` with the estimator's weights ``w`` (``1 / V`` by default).
     bias_sums : (..., S, 4) float
         :func:`system_bias_sums` with the same weights.
     n_links : (...) int
         Number of links used, all systems together.
+    variance_sums : (..., S, 10) float, optional
+        :func:`system_fisher_sums` with weights ``V w^2``; omitted: ``w = 1 / V``.
 
     Returns
     -------
@@ -508,7 +520,11 @@ def naive_bias_from_sums(sums: ArrayLike, bias_sums: ArrayLike, n_links: ArrayLi
     g = (q[..., 1:4] - b * (q[..., 0] * inv_c)[..., None]).sum(axis=-2)
     bias = -np.einsum("...ij,...j->...i", np.where(ok[..., None, None], inverse, 0.0), g)
     norm = np.sqrt(np.sum(bias * bias, axis=-1))
-    tr = _trace_rms(inverse, ok) ** 2
+    if variance_sums is None:
+        tr = _trace_rms(inverse, ok) ** 2
+    else:
+        tr = _sandwich_trace(np.asarray(variance_sums, dtype=float), b * inv_c[..., None], inverse)
+        tr = np.where(ok, tr, np.inf)
     with np.errstate(invalid="ignore"):
         rms = np.sqrt(np.where(ok, norm * norm + np.where(ok, tr, 0.0), 0.0))
     return NaiveError(
@@ -516,6 +532,32 @@ def naive_bias_from_sums(sums: ArrayLike, bias_sums: ArrayLike, n_links: ArrayLi
         np.where(ok, norm, np.inf),
         np.where(ok, rms, np.inf),
     )
+
+
+def _sandwich_trace(
+    var_sums: NDArray[np.float64], ubar: NDArray[np.float64], inverse: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``tr [S^-1 M S^-1]`` with ``M`` built from the ``V w^2`` summaries and each ``ubar_s``."""
+    c2 = var_sums[..., 0]
+    b2 = var_sums[..., 1:4]
+    a2 = np.stack(
+        [
+            np.stack([var_sums[..., 4], var_sums[..., 7], var_sums[..., 8]], axis=-1),
+            np.stack([var_sums[..., 7], var_sums[..., 5], var_sums[..., 9]], axis=-1),
+            np.stack([var_sums[..., 8], var_sums[..., 9], var_sums[..., 6]], axis=-1),
+        ],
+        axis=-2,
+    )
+    cross = ubar[..., :, None] * b2[..., None, :]
+    m = (
+        a2
+        - cross
+        - np.swapaxes(cross, -1, -2)
+        + c2[..., None, None] * (ubar[..., :, None] * ubar[..., None, :])
+    )
+    inv = np.nan_to_num(inverse)
+    cov = inv @ m.sum(axis=-3) @ inv
+    return cov[..., 0, 0] + cov[..., 1, 1] + cov[..., 2, 2]
 
 
 def error_moments(model: Gaussian | GaussianMixture) -> tuple[float, float]:

@@ -291,7 +291,8 @@ def scenario_parts(
     -------
     dict
         ``city``, ``receivers_enu_m``, ``satellites``, ``region``, ``satellite_errors``,
-        ``haps_errors``, ``elevation_mask_deg``, ``time_aggregate`` and ``provenance``.
+        ``haps_errors``, ``elevation_mask_deg``, ``time_aggregate``, ``clock_per_system``,
+        ``haps_time_reference`` and ``provenance``.
     """
     cc = config.city
     city = load_city(cc) if city is None else city
@@ -315,6 +316,10 @@ def scenario_parts(
         "haps_errors": link_error_models(ec.haps),
         "elevation_mask_deg": oc.elevation_mask_deg,
         "time_aggregate": oc.time_aggregate,
+        "clock_per_system": oc.clock_per_system,
+        "haps_time_reference": (
+            "own" if config.haps.time_reference == "own" else config.haps.time_reference.upper()
+        ),
         "provenance": {
             "city": city.source,
             "receivers": rx_source,

@@ -109,13 +109,27 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         f"satellite-only mean 3D CRLB  {_n(result['satellite_only_mean_crlb_m'], 2, ' m')}"
         f"  ({result['satellite_only_unobservable_receivers']} receivers unobservable)",
     ]
+    lines += _achievable_lines(result, "satellite_only", "satellite-only")
     if args.haps:
         lines.append(
             f"with {len(args.haps)} HAPS mean 3D CRLB  "
             f"{_n(result['with_haps_mean_crlb_m'], 2, ' m')}"
             f"  ({result['with_haps_unobservable_receivers']} receivers unobservable)"
         )
+        lines += _achievable_lines(result, "with_haps", f"with {len(args.haps)} HAPS")
     print("\n".join(lines))
+
+
+def _achievable_lines(result: dict, prefix: str, label: str) -> list[str]:
+    """What receivers achieve beside the bound (docs/achievable.md), as evaluate prints it."""
+    if f"{prefix}_mean_wls_rms_m" not in result:
+        return []
+    return [
+        f"{label} mean WLS RMS error  {_n(result[f'{prefix}_mean_wls_rms_m'], 2, ' m')}"
+        "  (mean-corrected weighted least squares)",
+        f"{label} mean naive RMS error  {_n(result[f'{prefix}_mean_naive_rms_m'], 2, ' m')}"
+        f"  (bias {_n(result[f'{prefix}_mean_naive_bias_m'], 2, ' m')}; NLOS not known)",
+    ]
     return 0
 
 
@@ -192,6 +206,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.set_defaults(func=_cmd_report)
 
+    p = sub.add_parser(
+        "simulate", help="Monte-Carlo positioning of a finished run's plans (simulate.json)"
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    p.add_argument(
+        "--trials", type=_count_arg("--trials", 1), default=2000, help="trials per receiver"
+    )
+    p.add_argument("--seed", type=_count_arg("--seed", 0), default=1, help="seed of the draws")
+    p.set_defaults(func=_cmd_simulate)
+
     p = sub.add_parser("export", help="write the plan of a finished run as GeoJSON or KML")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.add_argument("--format", required=True, choices=["geojson", "kml"], dest="fmt")
@@ -264,13 +288,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         config, overrides = _load_run_config(args)
     progress = None if args.quiet else _GenerationProgress()
+
+    def answer(summary: dict) -> None:
+        # the result line comes as soon as summary.json is written; figures follow
+        if progress is not None:
+            progress.close()
+        _print_run_result(summary)
+        sys.stdout.flush()
+
     try:
-        summary = run_experiment(
+        run_experiment(
             config,
             args.resume if args.resume is not None else None,
             resume=args.resume is not None,
             progress=progress,
             overrides=overrides,
+            on_summary=answer,
         )
     except RunInterrupted as exc:
         print(f"hapsplan: {exc}", file=sys.stderr)
@@ -278,12 +311,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
+    return 0
+
+
+def _print_run_result(summary: dict) -> None:
+    """The ``run`` command's result: the city load lines and one line with the answer."""
     for line in _city_load_lines(summary.get("city_load")):
         print(" ".join(line.split()))  # one line each, without the evaluate column padding
     best = summary["best"]
     with_haps = (
         f"mean 3D CRLB {number_text(best['mean_crlb_m'], 2, ' m')} with {best['count']} HAPS"
     )
+    if summary.get("metric", "crlb") != "crlb":  # planned for the WLS error: say it first
+        with_haps = (
+            f"mean WLS RMS error {number_text(best['mean_objective_m'], 2, ' m')}, {with_haps}"
+        )
     satellites = number_text(summary["satellite_only_mean_crlb_m"], 2, " m")
     if summary["outcome"].startswith("satellites alone"):
         # the outcome states the satellite-only bound; the best plan per count is still there
@@ -293,7 +335,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"{summary['outcome']}: {with_haps} (satellite-only {satellites}); "
             f"results in {summary['run_dir']}"
         )
-    return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -301,6 +342,46 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     written = report.regenerate(args.run_dir)
     print(f"wrote {len(written)} files to {args.run_dir}")
+    return 0
+
+
+def _count_arg(name: str, least: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} takes a whole number, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"{name} must be at least {least}, got {value}")
+        return value
+
+    return parse
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from hapsplan import simulate  # rebuilds the scenario: imported when the command runs
+
+    def progress(msg: str) -> None:
+        print(f"simulate: {msg}", file=sys.stderr, flush=True)
+
+    out = simulate.simulate_run(args.run_dir, args.trials, args.seed, log=progress)
+    print(
+        f"{'HAPS':>4}  {'CRLB':>8}  {'ML':>8}  {'WLS':>8}  {'naive':>8}  {'ML p95':>8}  "
+        f"{'ML/CRLB':>7}  {'WLS/CRLB':>8}  {'naive/CRLB':>10}   (means over receivers, m)"
+    )
+    for r in out["results"]:
+        print(
+            f"{r['count']:>4}  {_n(r['crlb_mean_m'], 2):>8}  {_n(r['ml_rmse_mean_m'], 2):>8}  "
+            f"{_n(r['wls_rmse_mean_m'], 2):>8}  {_n(r['naive_rmse_mean_m'], 2):>8}  "
+            f"{_n(r['ml_p95_m'], 2):>8}  {_n(r['ml_ratio_mean'], 3):>7}  "
+            f"{_n(r['wls_ratio_mean'], 3):>8}  {_n(r['naive_ratio_mean'], 3):>10}"
+        )
+    print(
+        f"{out['trials']} trials x {out['receivers']} receivers x {len(out['results'])} "
+        f"configurations in {out['elapsed_s']:.1f} s "
+        f"({out['receiver_trials_per_s']:.0f} receiver-trials/s); wrote "
+        f"{Path(args.run_dir) / simulate.SIMULATE} (figure: 'hapsplan report {args.run_dir}')"
+    )
     return 0
 
 

@@ -252,6 +252,11 @@ class OrbitsConfig(_Section):
     elevation_mask_deg: float = Field(
         10.0, ge=0.0, lt=90.0, description="Elevation mask for satellites and HAPS [deg]."
     )
+    clock_per_system: bool = Field(
+        True,
+        description="One receiver clock per GNSS system (docs/achievable.md Sec. 1); false: "
+        "one clock shared by all systems, as before. The same with one system.",
+    )
 
     _check_path = field_validator("path")(_existing_path)
 
@@ -308,6 +313,12 @@ class HapsConfig(_Section):
     )
     count_min: int = Field(1, ge=1, le=64, description="Fewest HAPS (N_min).")
     count_max: int = Field(8, ge=1, le=64, description="Most HAPS (N_max).")
+    time_reference: Literal["gps", "gal", "bds", "glo", "own"] = Field(
+        "gps",
+        description="The GNSS system time the HAPS are synchronised to (their links share "
+        "its receiver clock), or 'own': a time of their own, one more receiver clock "
+        "(docs/achievable.md Sec. 1).",
+    )
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -413,7 +424,14 @@ class OptimizerConfig(_Section):
     mutation_probability: float = Field(0.01, ge=0.0, le=1.0, description="p_m.")
     eta_crossover: float = Field(20.0, gt=0.0, description="SBX distribution index eta_c.")
     eta_mutation: float = Field(20.0, gt=0.0, description="PM distribution index eta_m.")
-    threshold_m: float = Field(20.0, gt=0.0, description="CRLB threshold tau [m].")
+    threshold_m: float = Field(
+        20.0, gt=0.0, description="Threshold tau [m] on the metric (the CRLB by default)."
+    )
+    metric: Literal["crlb", "wls"] = Field(
+        "crlb",
+        description="What is planned for: 'crlb', the average 3D CRLB (the paper), or 'wls', "
+        "the average RMS error of the mean-corrected WLS (docs/achievable.md Sec. 2).",
+    )
     d_dec_threshold: float = Field(0.5, ge=0.0, description="d_dec^th (SBX only above it).")
     d_obj_threshold: float = Field(0.5, ge=0.0, description="d_obj^th (SBX only above it).")
     blx_alpha: float = Field(0.5, ge=0.0, description="BLX-alpha alpha (not in the paper).")
@@ -474,6 +492,16 @@ def _model_at(loc: tuple) -> type[BaseModel] | None:
 
 
 def _sentence(err: dict, where: str) -> str:
+    @model_validator(mode="after")
+    def _haps_time(self):
+        ref = self.haps.time_reference
+        if self.orbits.clock_per_system and ref != "own" and ref.upper() not in self.orbits.systems:
+            raise ValueError(
+                f"haps.time_reference '{ref}' is not one of the systems in use "
+                f"{self.orbits.systems}; name one of them (lower case) or 'own'"
+            )
+        return self
+
     loc = tuple(p for p in err["loc"] if isinstance(p, str))
     key = ".".join(str(p) for p in err["loc"])
     if err["type"] == "extra_forbidden":

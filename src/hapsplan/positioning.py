@@ -588,6 +588,7 @@ def simulate_positioning(
     estimators: Sequence[str] = ESTIMATORS,
     naive_weighting: Literal["inverse_variance", "unweighted"] = "inverse_variance",
     ml_iterations: int = ML_ITERATIONS,
+    naive_weight_per_m2: ArrayLike | None = None,
 ) -> dict[str, EstimatorStats]:
     """Draw pseudorange errors and solve them with each estimator (``docs/achievable.md``).
 
@@ -614,6 +615,10 @@ def simulate_positioning(
         Weights of the naive least squares: ``1 / V`` (those of the WLS) or ``1``.
     ml_iterations : int
         EM iterations per start of the ML estimator.
+    naive_weight_per_m2 : (R, L) float, optional
+        Weights of the naive least squares per link [1/m^2], overriding ``naive_weighting``
+        (e.g. each source type's nominal LOS ``1 / sigma^2``, for a receiver that does not
+        know which links are NLOS).
 
     Returns
     -------
@@ -654,6 +659,11 @@ def simulate_positioning(
     order = np.argsort(idx < 0, axis=1, kind="stable")[:, : max(int((idx >= 0).sum(1).max()), 1)]
     idx = np.take_along_axis(idx, order, axis=1)
     src = np.take_along_axis(src, order[..., None], axis=1)
+    if naive_weight_per_m2 is not None:
+        w_given = np.broadcast_to(
+            np.asarray(naive_weight_per_m2, dtype=float), (rx.shape[0], n_all)
+        )
+        w_given = np.take_along_axis(w_given, order, axis=1)
     sys_idx = np.take_along_axis(_system_index(system_index, order.shape[:1] + (n_all,)), order, 1)
     ok = idx >= 0
     idx0 = np.where(ok, idx, 0)
@@ -682,7 +692,12 @@ def simulate_positioning(
     if "wls" in estimators:
         out["wls"] = EstimatorStats.from_errors(wls_pos - rx, observable)
     if "naive" in estimators:
-        w_naive = inv_var if naive_weighting == "inverse_variance" else ok.astype(float)
+        if naive_weight_per_m2 is not None:
+            w_naive = np.where(ok, w_given, 0.0)
+        elif naive_weighting == "inverse_variance":
+            w_naive = inv_var
+        else:
+            w_naive = ok.astype(float)
         naive_pos, _ = solve_wls(rho, src, ok, w_naive, 0.0, start, sys_idx)
         out["naive"] = EstimatorStats.from_errors(naive_pos - rx, observable)
     return {e: out[e] for e in estimators}

@@ -12,6 +12,8 @@ A run folder written by :func:`hapsplan.runner.run_experiment` holds
 ``view3d.html``       the interactive 3D view
 ``plan.geojson``      the plan for GIS tools (RFC 7946; :mod:`hapsplan.export`)
 ``plan.kml``          the plan for virtual globes (KML 2.2; :mod:`hapsplan.export`)
+``simulate.json``     Monte-Carlo positioning of the plans (``hapsplan simulate``;
+                      :mod:`hapsplan.simulate`)
 ====================  ==================================================================
 
 This module writes and reads those files; :mod:`hapsplan.runner` and
@@ -48,6 +50,8 @@ __all__ = [
     "VIEW3D",
     "PLAN_GEOJSON",
     "PLAN_KML",
+    "SIMULATE",
+    "SIMULATE_FIGURES",
     "FIGURES",
     "atomic_write_bytes",
     "atomic_write_text",
@@ -69,6 +73,7 @@ REPORT = "report.html"
 VIEW3D = "view3d.html"
 PLAN_GEOJSON = "plan.geojson"
 PLAN_KML = "plan.kml"
+SIMULATE = "simulate.json"
 
 #: Figure files a run writes (stem -> what it shows); each as ``<stem>.png`` and
 #: ``<stem>.pdf``; ``fig_crlb_over_time`` only with several epochs.
@@ -84,6 +89,10 @@ FIGURES = {
     "fig_skyplot": "Sky of the worst satellite-only receiver",
     "fig_haps_plan": "Plan view of the chosen HAPS and the feasible region",
     "fig_crlb_over_time": "Average 3D CRLB over time",
+}
+#: Figures of ``hapsplan report`` once ``hapsplan simulate`` has written ``simulate.json``.
+SIMULATE_FIGURES = {
+    "fig_achieved_by_count": "Bound and achieved positioning errors against the HAPS count",
 }
 
 _UMASK = os.umask(0)

@@ -5,12 +5,14 @@ the scenario's average 3D CRLB and writes, into the run folder (file names and f
 :mod:`hapsplan.rundir`):
 
 * ``config.toml``: the resolved configuration (reruns with ``hapsplan run --config``);
-* ``checkpoint.json``: the optimiser state after the last complete generation (resume);
+* ``checkpoint.json``: the optimiser state after a complete generation (resume), written at
+  most every ``[output] checkpoint_interval_s`` seconds, after the last generation and on
+  Ctrl-C, so that checkpoints cost a few per cent of the optimisation;
 * ``history.csv``: one row per generation;
 * ``summary.json``: the result, the per-count statistics and everything needed to rerun it.
 
 Every file is written atomically, so an interrupted or killed run never leaves a
-half-written result: ``checkpoint.json`` always holds the last complete generation, and
+half-written result: ``checkpoint.json`` always holds a complete generation, and
 ``run --resume`` continues from it to exactly the result of an uninterrupted run with the
 same seed. The optimiser state is stored by ``json`` as is (floats by ``repr``; ``inf`` and
 ``nan`` as ``Infinity`` and ``NaN``), which is what makes the resumed run bit-identical.
@@ -59,8 +61,7 @@ __all__ = [
 #: Least time between two refreshes of history.csv during a run [s].
 HISTORY_REFRESH_S = 1.0
 
-#: ``progress(record, total_generations)``, called after each generation once its checkpoint
-#: is written, with that generation's :class:`hapsplan.optimize.GenerationRecord` and the
+#: ``progress(record, total_generations)``, called after each generation, with that generation's :class:`hapsplan.optimize.GenerationRecord` and the
 #: number of generations the run will have.
 ProgressCallback = Callable[[Any, int], None]
 
@@ -138,6 +139,7 @@ def run_experiment(
     overrides: dict[str, Any] | None = None,
     on_generation: Callable[[Any], None] | None = None,
     scenario_factory: Callable[[RunConfig], Any] | None = None,
+    on_summary: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run the optimisation a configuration describes and write its results.
 
@@ -156,12 +158,16 @@ def run_experiment(
     overrides : dict, optional
         Command-line overrides to record in ``summary.json``.
     on_generation : callable, optional
-        Called with the optimiser state after each generation, once its checkpoint is
-        written (tests use it; raising ``KeyboardInterrupt`` there acts like Ctrl-C).
+        Called with the optimiser state after each generation (tests use it; raising
+        ``KeyboardInterrupt`` there acts like Ctrl-C, which writes that generation's
+        checkpoint).
     scenario_factory : callable, optional
         ``scenario_factory(config) -> Scenario``, used instead of
         :meth:`Scenario.from_config` (a sweep worker passes one that reuses the city and
         orbits it has already loaded); it must build the same scenario.
+    on_summary : callable, optional
+        Called with the summary as soon as ``summary.json`` is written, before the figures,
+        report and plan files (the command line prints the result line there).
 
     Returns
     -------
@@ -211,10 +217,12 @@ def run_experiment(
     settings = optimizer_settings(config)
     spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
 
+    metric_objective = scenario.objective(config.optimizer.metric)
+
     def objective(haps_enu_m, active):
         t = time.perf_counter()
         try:
-            return scenario.mean_crlb_m(haps_enu_m, active)
+            return metric_objective(haps_enu_m, active)
         finally:
             spent["evaluation"] += time.perf_counter() - t
 
@@ -222,10 +230,18 @@ def run_experiment(
     t0 = time.perf_counter()
     state = OptimizerState.from_dict(saved["state"]) if resume else optimizer.initialize()
 
-    def checkpoint(st) -> None:
+    interval_s = config.output.checkpoint_interval_s
+    last_checkpoint = [-float("inf")]  # when the last checkpoint was written [perf_counter s]
+    saved_generation = [-1]  # the generation checkpoint.json holds
+
+    def checkpoint(st, *, force: bool = False) -> None:
+        # By time: a checkpoint costs a json dump of the state and an fsync, so it is written
+        # at most every checkpoint_interval_s (the first, the last and on Ctrl-C always).
         # The state goes to json as is: floats round-trip exactly and inf/nan become
         # Infinity/NaN. json_ready would turn them into null, which does not read back.
         t = time.perf_counter()
+        if not force and t - last_checkpoint[0] < interval_s:
+            return
         payload = {
             "format": "hapsplan-checkpoint-1",
             "version": __version__,
@@ -234,6 +250,8 @@ def run_experiment(
             "state": st.to_dict(),
         }
         atomic_write_text(run_dir / CHECKPOINT, json.dumps(payload))
+        saved_generation[0] = st.generation
+        last_checkpoint[0] = time.perf_counter()
         # history.csv is for watching a run: refreshed at most every HISTORY_REFRESH_S
         # (and always at the end or on Ctrl-C); the checkpoint holds the history anyway
         if t - last_history[0] >= HISTORY_REFRESH_S:
@@ -246,16 +264,26 @@ def run_experiment(
 
     last_history = [-float("inf")]
 
-    if not resume:
-        checkpoint(state)
+    if resume:
+        saved_generation[0] = state.generation
+        last_checkpoint[0] = time.perf_counter()
+    else:
+        checkpoint(state, force=True)
+    in_checkpoint = [False]  # Ctrl-C while a checkpoint is written keeps the previous one
     try:
         while state.generation < settings.generations:
             state = optimizer.step(state)
-            checkpoint(state)
+            in_checkpoint[0] = True
+            checkpoint(state, force=state.generation >= settings.generations)
+            in_checkpoint[0] = False
             if progress:
                 progress(state.history[-1], settings.generations)
             if on_generation is not None:
                 on_generation(state)
+        if saved_generation[0] != state.generation:
+            in_checkpoint[0] = True
+            checkpoint(state, force=True)  # a resumed run that had nothing left to do
+            in_checkpoint[0] = False
         result = optimizer.finalize(state)
         t_opt = time.perf_counter() - t0
 
@@ -271,12 +299,18 @@ def run_experiment(
         }
         atomic_write_text(run_dir / HISTORY, history_csv_text(result.history, settings.count_max))
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
+        if on_summary is not None:
+            on_summary(summary)  # the answer first; the files below only draw and export it
         if config.output.figures or config.output.report:
             report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
         export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
     except KeyboardInterrupt:
+        # ``state`` is the last complete generation (a step returns a new state and leaves
+        # the old one as it was); it is written unless Ctrl-C came while writing a checkpoint
+        if not in_checkpoint[0] and state.generation > saved_generation[0]:
+            checkpoint(state, force=True)
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
         raise RunInterrupted(run_dir, int(saved["state"]["generation"])) from None
@@ -299,42 +333,70 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
     region = scenario.region
     best_lla = region.to_lla(np.asarray(result.best_positions_enu_m).reshape(-1, 3))
     per_count = {}
+    metric = config.optimizer.metric
     for count, enu in sorted(best_configurations_by_count(scenario, result).items()):
         lla = scenario.region.to_lla(enu.reshape(-1, 3))
         crlb = scenario.crlb_m(lla)
         per_count[str(count)] = {
             "haps": [_haps_dict(p) for p in lla],
             **receiver_statistics(crlb),
+            **achievable_statistics(scenario, lla),
         }
     epochs = [e.isoformat().replace("+00:00", "Z") for e in scenario.epochs_utc]
     best_crlb = scenario.crlb_m(best_lla)
     # on the objective's footing: over several epochs, time_aggregate of per-epoch means
     satellite_only_mean = float(scenario.mean_crlb_m(np.zeros((1, 0, 3)))[0])
+    satellite_only_objective = float(scenario.objective(metric)(np.zeros((1, 0, 3)))[0])
     threshold = config.optimizer.threshold_m
-    satellites_suffice = satellite_only_mean <= threshold
+    satellites_suffice = satellite_only_objective <= threshold
+    on_metric = "" if metric == "crlb" else " on the WLS RMS error"
+    lowest_by_count = {str(k): float(v) for k, v in sorted(result.lowest_f1_by_count.items())}
+    if metric == "crlb":
+        best_mean_crlb, lowest_crlb_by_count = float(result.best_f1), lowest_by_count
+    else:  # the bound of the configurations planned for the WLS, on the objective's footing
+        best_mean_crlb = float(
+            scenario.mean_crlb_m(scenario.haps_lla_to_region_enu(best_lla)[None])[0]
+        )
+        lowest_crlb_by_count = {
+            str(k): float(
+                scenario.mean_crlb_m(
+                    scenario.haps_lla_to_region_enu(
+                        np.array([[h["lat_deg"], h["lon_deg"], h["alt_m"]] for h in v["haps"]])
+                    )[None]
+                )[0]
+            )
+            for k, v in per_count.items()
+        }
     summary = {
         "hapsplan_version": __version__,
         "best": {
             "count": int(result.best_count),
-            "mean_crlb_m": float(result.best_f1),
+            "mean_crlb_m": best_mean_crlb,
             "feasible": bool(result.best_feasible),
             "haps": [_haps_dict(p) for p in best_lla],
             "receivers": receiver_statistics(best_crlb),
+            "mean_objective_m": float(result.best_f1),
+            **achievable_statistics(scenario, best_lla),
         },
         "outcome": (
-            f"satellites alone meet τ ({satellite_only_mean:.2f} m ≤ {threshold:g} m); "
-            "no HAPS needed"
+            f"satellites alone meet τ{on_metric} ({satellite_only_objective:.2f} m ≤ "
+            f"{threshold:g} m); no HAPS needed"
             if satellites_suffice
-            else f"{result.best_count} HAPS meet the {config.optimizer.threshold_m:g} m threshold"
+            else f"{result.best_count} HAPS meet the {config.optimizer.threshold_m:g} m "
+            f"threshold{on_metric}"
             if result.best_feasible
             else f"no HAPS count up to {config.haps.count_max} meets the "
-            f"{config.optimizer.threshold_m:g} m threshold; the best mean 3D CRLB found is reported"
+            f"{config.optimizer.threshold_m:g} m threshold{on_metric}; the best "
+            + ("mean 3D CRLB" if metric == "crlb" else "mean WLS RMS error")
+            + " found is reported"
         ),
+        "metric": metric,
+        "satellite_only_mean_objective_m": satellite_only_objective,
+        "lowest_mean_objective_m_by_count": lowest_by_count,
+        **{f"satellite_only_{k}": v for k, v in achievable_statistics(scenario, ()).items()},
         "satellite_only_mean_crlb_m": satellite_only_mean,
         "satellite_only": receiver_statistics(satellite_only),
-        "lowest_mean_crlb_m_by_count": {
-            str(k): float(v) for k, v in sorted(result.lowest_f1_by_count.items())
-        },
+        "lowest_mean_crlb_m_by_count": lowest_crlb_by_count,
         "by_count": per_count,
         "threshold_m": config.optimizer.threshold_m,
         "evaluations": int(result.evaluations),
@@ -349,6 +411,9 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
             "epoch_utc": epochs[0],
             "epochs_utc": epochs,
             "time_aggregate": scenario.time_aggregate,
+            "metric": metric,
+            "clock_per_system": scenario.clock_per_system,
+            "haps_time_reference": scenario.haps_time_reference,
             "constellation": scenario.provenance.get("systems"),
             "orbits": scenario.provenance.get("orbits"),
             "elevation_mask_deg": scenario.elevation_mask_deg,
@@ -374,6 +439,25 @@ def build_summary(config, scenario, result, overrides, satellite_only) -> dict[s
             for e, b, s in zip(epochs, per_epoch, sat_epoch, strict=True)
         ]
     return summary
+
+
+def achievable_statistics(scenario, haps_lla) -> dict[str, dict[str, float]]:
+    """What receivers achieve beside the bound, for one HAPS configuration (``summary.json``).
+
+    Returns
+    -------
+    dict
+        ``wls_rms`` (the mean-corrected WLS, ``docs/achievable.md`` eq. (2)), ``naive_rms``
+        and ``naive_bias`` (RMS error and bias norm of a receiver that weights links by
+        their source's nominal LOS variance and ignores NLOS means, eq. (3)), each the
+        :func:`hapsplan.statistics.receiver_statistics` of the per-receiver values [m].
+    """
+    naive_rms, naive_bias = scenario.naive_error_m(haps_lla)
+    return {
+        "wls_rms": receiver_statistics(scenario.wls_rms_m(haps_lla)),
+        "naive_rms": receiver_statistics(naive_rms),
+        "naive_bias": receiver_statistics(naive_bias),
+    }
 
 
 def _haps_dict(lla) -> dict[str, float]:

@@ -19,17 +19,17 @@ for every epoch of a multi-epoch scenario.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hapsplan import geodesy, receivers
+from hapsplan import achievable, geodesy, receivers
 from hapsplan.build import scenario_parts
 from hapsplan.config import RunConfig, load_config
 from hapsplan.crlb import crlb_3d_from_sums, fisher_sums
@@ -119,6 +119,14 @@ class EvaluationResult:
     city_load : dict or None
         The city's load report (:meth:`hapsplan.city.LoadReport.to_dict`): buildings
         loaded, where their heights came from, skipped per reason, and a warning line.
+    satellite_only_achievable, with_haps_achievable : dict or None
+        Beside the bound (``docs/achievable.md``): ``mean_wls_rms_m`` (the mean-corrected
+        WLS, eq. (2)), ``mean_naive_rms_m`` and ``mean_naive_bias_m`` (a receiver that
+        weights links by their nominal LOS variance and ignores NLOS means, eq. (3)), means
+        over receivers [m]; the HAPS one only when HAPS were given.
+    clocks : int
+        Receiver clocks estimated (one per GNSS system in use, and one for HAPS with a time
+        of their own; 1 with one shared clock).
     """
 
     epochs_utc: tuple[str, ...]
@@ -140,6 +148,9 @@ class EvaluationResult:
     with_haps_mean_crlb_m: float | None = None
     with_haps_unobservable_receivers: int | None = None
     city_load: dict[str, Any] | None = None
+    satellite_only_achievable: dict[str, float] | None = None
+    with_haps_achievable: dict[str, float] | None = None
+    clocks: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         """The ``hapsplan evaluate --json`` object (the HAPS keys only when HAPS were given)."""
@@ -160,11 +171,16 @@ class EvaluationResult:
             "satellite_only_mean_crlb_m": self.satellite_only_mean_crlb_m,
             "satellite_only_unobservable_receivers": self.satellite_only_unobservable_receivers,
             "satellites": self.satellites,
+            "clocks": self.clocks,
         }
+        for key, value in (self.satellite_only_achievable or {}).items():
+            out[f"satellite_only_{key}"] = value
         if self.haps is not None:
             out["haps"] = self.haps
             out["with_haps_mean_crlb_m"] = self.with_haps_mean_crlb_m
             out["with_haps_unobservable_receivers"] = self.with_haps_unobservable_receivers
+            for key, value in (self.with_haps_achievable or {}).items():
+                out[f"with_haps_{key}"] = value
         return out
 
 
@@ -190,6 +206,14 @@ class Scenario:
         How a multi-epoch objective combines the per-epoch average CRLBs.
     provenance : dict
         What the scenario was built from (city source, orbit source, seeds, ...), for reports.
+    clock_per_system : bool
+        One receiver clock per GNSS system in use (``docs/achievable.md`` Sec. 1); ``False``
+        gives every system one shared clock. With one system both are the paper's model.
+    haps_time_reference : str
+        The system whose time the HAPS keep (``"GPS"``, ``"GAL"``, ``"BDS"``, ``"GLO"``), so
+        their links share that system's clock; ``"own"``: the HAPS keep a time of their own
+        and the receiver estimates one more clock for them. A system no satellite has counts
+        as a time of its own. Only with ``clock_per_system``.
     """
 
     city: City
@@ -201,6 +225,8 @@ class Scenario:
     elevation_mask_deg: float = 10.0
     time_aggregate: TimeAggregate = "mean"
     provenance: dict[str, Any] = field(default_factory=dict)
+    clock_per_system: bool = True
+    haps_time_reference: str = "GPS"
 
     def __post_init__(self) -> None:
         rx = np.array(self.receivers_enu_m, dtype=float, copy=True)
@@ -217,6 +243,11 @@ class Scenario:
         if self.time_aggregate not in ("mean", "max", "p95"):
             raise ValueError(
                 f"time_aggregate must be 'mean', 'max' or 'p95', got {self.time_aggregate!r}"
+            )
+        if self.haps_time_reference not in ("GPS", "GAL", "BDS", "GLO", "own"):
+            raise ValueError(
+                "haps_time_reference must be 'GPS', 'GAL', 'BDS', 'GLO' or 'own', "
+                f"got {self.haps_time_reference!r}"
             )
 
     # ----------------------------------------------------------------- constructors
@@ -320,20 +351,24 @@ class Scenario:
 
         Each entry has ``visible`` (N, M) bool (above the elevation mask), ``los`` (N, M)
         bool (line of sight, only meaningful where visible), ``elevation_deg`` and
-        ``azimuth_deg`` (N, M), ``sums`` (N, 10) and ``n_links`` (N,).
+        ``azimuth_deg`` (N, M), ``sums`` (N, 10) (one shared clock), ``n_links`` (N,) and
+        ``unit`` (N, M, 3) receiver-to-satellite unit vectors in the city frame.
         """
         out = []
         rx_ecef = self.receivers_ecef_m
         for sats in self.satellites:
             angles = geodesy.look_angles(rx_ecef, sats.ecef_m)  # (N, M, 3)
-            visible = angles[..., 1] >= self.elevation_mask_deg
             sat_city = geodesy.ecef_to_enu(sats.ecef_m, self.city.origin_lla)
+            d = sat_city[None, :, :] - self.receivers_enu_m[:, None, :]
+            u = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            # each receiver's own up, the rule shared with the HAPS links (docs/theory.md §2)
+            visible = geodesy.above_elevation_mask(
+                u, self._receiver_up_city, self.elevation_mask_deg
+            )
             los = np.zeros_like(visible)
             rows, cols = np.nonzero(visible)
             if rows.size:
                 los[rows, cols] = self.city.los_pairs(self.receivers_enu_m[rows], sat_city[cols])
-            d = sat_city[None, :, :] - self.receivers_enu_m[:, None, :]
-            u = d / np.linalg.norm(d, axis=-1, keepdims=True)
             psi = np.where(
                 visible,
                 np.where(
@@ -349,6 +384,7 @@ class Scenario:
                     "elevation_deg": angles[..., 1],
                     "sums": fisher_sums(u, psi),
                     "n_links": visible.sum(axis=1),
+                    "unit": u,
                 }
             )
         return tuple(out)
@@ -360,6 +396,100 @@ class Scenario:
             np.stack([lk["sums"] for lk in links]),  # (E, N, 10)
             np.stack([lk["n_links"] for lk in links]),  # (E, N)
         )
+
+    @cached_property
+    def clock_groups(self) -> tuple[tuple[NDArray[np.int64], ...], int, int]:
+        """The receiver clocks: each satellite's and the HAPS' clock, and how many there are.
+
+        Returns
+        -------
+        tuple
+            ``(satellite_clock, haps_clock, n_clocks)``: per epoch an (M,) int array of each
+            satellite's clock index, the HAPS' clock index, and the number of clocks ``S``.
+            With ``clock_per_system`` the systems get indices in the order GPS, GAL, BDS, GLO
+            (those with a satellite), and the HAPS the index of ``haps_time_reference`` or,
+            for ``"own"`` (or a reference no satellite has), the index ``S - 1`` of their own;
+            without it every index is 0 (``docs/achievable.md`` Sec. 1).
+        """
+        if not self.clock_per_system:
+            return tuple(np.zeros(len(s), np.int64) for s in self.satellites), 0, 1
+        present = {sys for sats in self.satellites for sys in sats.systems}
+        order = [sys for sys in ("GPS", "GAL", "BDS", "GLO") if sys in present]
+        index = {sys: i for i, sys in enumerate(order)}
+        sat_clock = tuple(
+            np.array([index[sys] for sys in sats.systems], dtype=np.int64)
+            for sats in self.satellites
+        )
+        if self.haps_time_reference in index:
+            return sat_clock, index[self.haps_time_reference], max(len(order), 1)
+        return sat_clock, len(order), len(order) + 1
+
+    @cached_property
+    def _link_moments(self) -> dict[str, tuple[float, float, float, float]]:
+        # per source type: (LOS mean, LOS variance, NLOS mean, NLOS variance), from the
+        # configured models (docs/achievable.md Sec. 2-3)
+        out = {}
+        for kind, models in (("satellite", self.satellite_errors), ("haps", self.haps_errors)):
+            los_mean, los_var = achievable.error_moments(models.los)
+            nlos_mean, nlos_var = achievable.error_moments(models.nlos)
+            out[kind] = (los_mean, los_var, nlos_mean, nlos_var)
+        return out
+
+    def _link_weights(
+        self, kind: str, visible: NDArray[np.bool_], los: NDArray[np.bool_], metric: str
+    ) -> tuple[NDArray[np.float64], ...]:
+        """Per-link weights of a metric: ``psi`` (crlb), ``1 / V`` (wls), or the naive
+        receiver's ``(w, w mu, V w^2)`` with ``w`` the source type's nominal LOS ``1 / V``."""
+        los_mean, los_var, nlos_mean, nlos_var = self._link_moments[kind]
+        if metric == "crlb":
+            models = self.satellite_errors if kind == "satellite" else self.haps_errors
+            psi = np.where(los, models.psi_los_per_m2, models.psi_nlos_per_m2)
+            return (np.where(visible, psi, 0.0),)
+        if metric == "wls":
+            return (np.where(visible, np.where(los, 1.0 / los_var, 1.0 / nlos_var), 0.0),)
+        w = np.where(visible, 1.0 / los_var, 0.0)
+        mean = np.where(los, los_mean, nlos_mean)
+        var = np.where(los, los_var, nlos_var)
+        return w, mean, var * w * w
+
+    def _system_sums(
+        self,
+        unit: NDArray[np.float64],
+        visible: NDArray[np.bool_],
+        los: NDArray[np.bool_],
+        clock: ArrayLike,
+        kind: str,
+        metric: str,
+    ) -> tuple[NDArray[np.float64], ...]:
+        """Per-clock link summaries of a metric: (..., S, 10) sums and, for the naive
+        receiver, also its (..., S, 4) bias sums and (..., S, 10) variance sums."""
+        n_clocks = self.clock_groups[2]
+        weights = self._link_weights(kind, visible, los, metric)
+        clock = np.broadcast_to(np.asarray(clock, dtype=np.int64), visible.shape)
+        sums = achievable.system_fisher_sums(unit, weights[0], clock, n_clocks)
+        if metric != "naive":
+            return (sums,)
+        w, mean, var_w2 = weights
+        return (
+            sums,
+            achievable.system_bias_sums(unit, w, mean, clock, n_clocks),
+            achievable.system_fisher_sums(unit, var_w2, clock, n_clocks),
+        )
+
+    @cached_property
+    def _satellite_system_sums(self) -> dict[str, tuple[NDArray[np.float64], ...]]:
+        # metric -> per-clock satellite summaries stacked over epochs, (E, N, S, .)
+        sat_clock = self.clock_groups[0]
+        out = {}
+        for metric in ("crlb", "wls", "naive"):
+            per_epoch = [
+                self._system_sums(
+                    lk["unit"], lk["visible"], lk["los"], sat_clock[e][None, :], "satellite", metric
+                )
+                for e, lk in enumerate(self.satellite_links)
+            ]
+            out[metric] = tuple(np.stack(parts) for parts in zip(*per_epoch, strict=True))
+        return out
 
     def satellite_los_share(self) -> float:
         """Share of receiver-satellite links above the mask that are line of sight."""
@@ -397,8 +527,10 @@ class Scenario:
         d = haps_city[:, None, :, :] - rx[None, :, None, :]  # (C, N, K, 3)
         rng = _norm_last_axis(d)
         unit = d / np.where(rng > 0, rng, 1.0)[..., None]
-        sin_el = np.einsum("cnkj,nj->cnk", unit, self._receiver_up_city)
-        visible = (sin_el >= np.sin(np.radians(self.elevation_mask_deg))) & act[:, None, :]
+        visible = (
+            geodesy.above_elevation_mask(unit, self._receiver_up_city, self.elevation_mask_deg)
+            & act[:, None, :]
+        )
         los = np.zeros(visible.shape, dtype=bool)
         flat = np.flatnonzero(visible)  # C order, as np.nonzero
         if flat.size:
@@ -426,16 +558,70 @@ class Scenario:
         (E, C, N) float
             3D CRLB [m] per epoch, candidate and receiver (``inf`` where unobservable).
         """
+        return self._batched(haps_enu_m, active, self._crlb_chunk, 1)[0]
+
+    def wls_batch_m(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Per-receiver RMS error of the mean-corrected WLS for a batch, at every epoch.
+
+        The closed form of ``docs/achievable.md`` eq. (2), ``sqrt(tr [(H^T V^-1 H)^-1]_pos)``
+        with ``V`` the LOS variance or NLOS mixture variance of each link and one clock per
+        clock group (:attr:`clock_groups`); as cheap as :meth:`crlb_batch_m`.
+
+        Parameters
+        ----------
+        haps_enu_m : (C, K, 3) float
+            HAPS positions in the region ENU frame [m]; ``K`` may be 0.
+        active : (C, K) bool, optional
+            Which slots hold a HAPS (default: all).
+
+        Returns
+        -------
+        (E, C, N) float
+            RMS 3D error [m] per epoch, candidate and receiver (``inf`` where unobservable).
+        """
+        return self._batched(haps_enu_m, active, partial(self._achievable_chunk, "wls"), 1)[0]
+
+    def naive_batch_m(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """RMS error and bias norm of the naive receiver for a batch, at every epoch.
+
+        The naive receiver does not know which links are NLOS: it weights every link by its
+        source type's nominal LOS ``1 / sigma^2`` and subtracts no error mean, so its position
+        is biased by the NLOS means the clocks cannot absorb (``docs/achievable.md`` eq. (3)).
+
+        Returns
+        -------
+        rms_m, bias_norm_m : (E, C, N) float
+            RMS 3D error and norm of the position bias [m] (``inf`` where unobservable).
+        """
+        out = self._batched(haps_enu_m, active, partial(self._achievable_chunk, "naive"), 2)
+        return out[0], out[1]
+
+    def _batched(
+        self,
+        haps_enu_m: ArrayLike,
+        active: ArrayLike | None,
+        chunk_fn: Callable[..., NDArray[np.float64]],
+        n_fields: int,
+    ) -> NDArray[np.float64]:
+        """(F, E, C, N) values of ``chunk_fn(haps, active) -> (F, E, c, N)`` over chunks of
+        candidates, split over threads as the batch's size asks."""
         haps = np.asarray(haps_enu_m, dtype=float)
         if haps.ndim != 3 or haps.shape[-1] != 3:
             raise ValueError(f"haps_enu_m must be (C, K, 3), got {haps.shape}")
         act = None if active is None else np.asarray(active, bool)
         n_cand, n_slots = haps.shape[:2]
-        out = np.empty((len(self.satellites), n_cand, self.n_receivers))
+        out = np.empty((n_fields, len(self.satellites), n_cand, self.n_receivers))
         if n_cand == 0:
             return out
         # Cached geometry is built here, once, before any worker thread needs it.
         _ = self._satellite_sums, self._receiver_up_city, self._region_to_city
+        _ = self.clock_groups
+        if chunk_fn is not self._crlb_chunk or self.clock_groups[2] > 1:
+            _ = self._satellite_system_sums
         links_per_cand = self.n_receivers * max(n_slots, 1)
         step = max(1, _LINKS_PER_CHUNK // links_per_cand)
         n_chunks = -(-n_cand // step)
@@ -448,7 +634,7 @@ class Scenario:
         def work(chunks: slice) -> None:
             for k in range(chunks.start, chunks.stop):
                 sl = slice(k * n_cand // n_chunks, (k + 1) * n_cand // n_chunks)
-                out[:, sl] = self._crlb_chunk(haps[sl], None if act is None else act[sl])
+                out[:, :, sl] = chunk_fn(haps[sl], None if act is None else act[sl])
 
         split_over_threads(n_chunks, threads, work, n_chunks=n_chunks)
         return out
@@ -456,7 +642,9 @@ class Scenario:
     def _crlb_chunk(
         self, haps: NDArray[np.float64], act: NDArray[np.bool_] | None
     ) -> NDArray[np.float64]:
-        """(E, c, N) CRLB of a chunk of candidates (see :meth:`crlb_batch_m`)."""
+        """(1, E, c, N) CRLB of a chunk of candidates (see :meth:`crlb_batch_m`)."""
+        if self.clock_groups[2] > 1:
+            return self._achievable_chunk("crlb", haps, act)
         sat_sums, sat_links = self._satellite_sums
         n_cand, n_slots = haps.shape[:2]
         if n_slots == 0:
@@ -475,7 +663,33 @@ class Scenario:
             )
             sums = fisher_sums(links["unit"], psi)  # (c, N, 10)
             n_haps = links["visible"].sum(axis=-1)
-        return crlb_3d_from_sums(sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None])
+        crlb = crlb_3d_from_sums(sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None])
+        return crlb[None]
+
+    def _achievable_chunk(
+        self, metric: str, haps: NDArray[np.float64], act: NDArray[np.bool_] | None
+    ) -> NDArray[np.float64]:
+        """(F, E, c, N) of a chunk of candidates with one clock per clock group: the CRLB or
+        the WLS RMS (F = 1), or the naive receiver's RMS and bias norm (F = 2)."""
+        sat_parts = self._satellite_system_sums[metric]
+        sat_links = self._satellite_sums[1]
+        n_cand, n_slots = haps.shape[:2]
+        n_rx = self.n_receivers
+        if n_slots == 0:
+            haps_parts = tuple(np.zeros((n_cand, n_rx) + p.shape[-2:]) for p in sat_parts)
+            n_haps = np.zeros((n_cand, n_rx), int)
+        else:
+            links = self.haps_links(haps, act)
+            haps_parts = self._system_sums(
+                links["unit"], links["visible"], links["los"], self.clock_groups[1], "haps", metric
+            )
+            n_haps = links["visible"].sum(axis=-1)
+        total = [sat[:, None] + hp[None] for sat, hp in zip(sat_parts, haps_parts, strict=True)]
+        n_links = sat_links[:, None] + n_haps[None]
+        if metric == "naive":
+            err = achievable.naive_bias_from_sums(total[0], total[1], n_links, total[2])
+            return np.stack([err.rms_m, err.bias_norm_m])
+        return achievable.crlb_from_system_sums(total[0], n_links)[None]
 
     def aggregate_over_epochs(self, per_epoch: NDArray[np.float64]) -> NDArray[np.float64]:
         """Combine per-epoch values (axis 0) with the scenario's ``time_aggregate``."""
@@ -506,17 +720,47 @@ class Scenario:
         result is the same, bit for bit (reductions run along each candidate's own axes,
         and :meth:`aggregate_over_epochs` adds epochs one by one).
         """
+        return self._mean_objective(haps_enu_m, active, self.crlb_batch_m, self._objective_memo)
+
+    def mean_wls_rms_m(
+        self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """The ``"wls"`` objective: average RMS error of the mean-corrected WLS [m].
+
+        The signature and the memo of :meth:`mean_crlb_m`, on :meth:`wls_batch_m`.
+        """
+        return self._mean_objective(haps_enu_m, active, self.wls_batch_m, self._wls_memo)
+
+    def objective(self, metric: str = "crlb") -> Callable[..., NDArray[np.float64]]:
+        """The optimiser's objective for ``[optimizer] metric``: ``"crlb"`` (the paper's
+        average 3D CRLB, :meth:`mean_crlb_m`) or ``"wls"`` (:meth:`mean_wls_rms_m`)."""
+        if metric == "crlb":
+            return self.mean_crlb_m
+        if metric == "wls":
+            return self.mean_wls_rms_m
+        raise ValueError(f"metric must be 'crlb' or 'wls', got {metric!r}")
+
+    @cached_property
+    def _wls_memo(self) -> dict[bytes, float]:
+        return {}
+
+    def _mean_objective(
+        self,
+        haps_enu_m: ArrayLike,
+        active: ArrayLike | None,
+        batch: Callable[..., NDArray[np.float64]],
+        memo: dict[bytes, float],
+    ) -> NDArray[np.float64]:
         haps = np.asarray(haps_enu_m, dtype=float)
         n_cand = haps.shape[0] if haps.ndim == 3 and haps.shape[-1] == 3 else 0
         act = np.ones(haps.shape[:2], bool) if active is None else np.asarray(active, bool)
         if n_cand == 0 or act.shape != haps.shape[:2]:
-            return self.aggregate_over_epochs(self.crlb_batch_m(haps, active).mean(axis=-1))
-        memo = self._objective_memo
+            return self.aggregate_over_epochs(batch(haps, active).mean(axis=-1))
         keys = [haps[c].tobytes() + act[c].tobytes() for c in range(n_cand)]
         out = np.array([memo.get(k, np.nan) for k in keys])
         todo = np.flatnonzero(np.isnan(out))
         if todo.size:
-            new = self.aggregate_over_epochs(self.crlb_batch_m(haps[todo], act[todo]).mean(axis=-1))
+            new = self.aggregate_over_epochs(batch(haps[todo], act[todo]).mean(axis=-1))
             out[todo] = new
             for c, value in zip(todo, new, strict=True):
                 memo[keys[c]] = float(value)
@@ -548,6 +792,30 @@ class Scenario:
         enu = self.haps_lla_to_region_enu(lla)[None]
         return self.aggregate_over_epochs(self.crlb_batch_m(enu)[:, 0])
 
+    def wls_rms_m(self, haps_lla: ArrayLike = ()) -> NDArray[np.float64]:
+        """Per-receiver RMS error of the mean-corrected WLS [m] for one HAPS configuration.
+
+        ``docs/achievable.md`` eq. (2); the counterpart of :meth:`crlb_m`, with the same
+        arguments (``K = 0`` for satellites only) and the same combination over epochs.
+
+        Returns
+        -------
+        (N,) float
+            RMS 3D error [m] of each receiver (``inf`` where unobservable).
+        """
+        lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
+        enu = self.haps_lla_to_region_enu(lla)[None]
+        return self.aggregate_over_epochs(self.wls_batch_m(enu)[:, 0])
+
+    def naive_error_m(
+        self, haps_lla: ArrayLike = ()
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per-receiver RMS error and bias norm [m] of the naive receiver (:meth:`naive_batch_m`)
+        for one HAPS configuration, each combined over epochs like :meth:`crlb_m`."""
+        lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
+        rms, bias = self.naive_batch_m(self.haps_lla_to_region_enu(lla)[None])
+        return self.aggregate_over_epochs(rms[:, 0]), self.aggregate_over_epochs(bias[:, 0])
+
     @cached_property
     def satellite_only_crlb_m(self) -> NDArray[np.float64]:
         """Per-receiver 3D CRLB with satellites only [m], (N,)."""
@@ -558,10 +826,13 @@ class Scenario:
         sats = self.satellites[epoch_index]
         center_ecef = geodesy.lla_to_ecef(self.region.center_lla)
         angles = geodesy.look_angles(center_ecef, sats.ecef_m)[0]
+        above = geodesy.elevation_mask(center_ecef, sats.ecef_m, self.elevation_mask_deg)[0]
         rows = [
             {"name": name, "system": system, "az_deg": float(az), "el_deg": float(el)}
-            for name, system, (az, el, _) in zip(sats.names, sats.systems, angles, strict=True)
-            if el >= self.elevation_mask_deg
+            for name, system, (az, el, _), keep in zip(
+                sats.names, sats.systems, angles, above, strict=True
+            )
+            if keep
         ]
         return sorted(rows, key=lambda r: -r["el_deg"])
 
@@ -585,10 +856,11 @@ class Scenario:
             if roi_lla
             else None
         )
-        haps = with_haps_mean = with_haps_unobservable = None
+        haps = with_haps_mean = with_haps_unobservable = with_haps_achievable = None
         if haps_lla is not None:
             lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
             with_haps = self.crlb_m(lla)
+            with_haps_achievable = self._achievable_means(lla)
             haps = [
                 {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
                 for lat, lon, alt in lla
@@ -615,4 +887,16 @@ class Scenario:
             with_haps_mean_crlb_m=with_haps_mean,
             with_haps_unobservable_receivers=with_haps_unobservable,
             city_load=self.city.load_report.to_dict(),
+            satellite_only_achievable=self._achievable_means(np.zeros((0, 3))),
+            with_haps_achievable=with_haps_achievable,
+            clocks=self.clock_groups[2],
         )
+
+    def _achievable_means(self, haps_lla: NDArray[np.float64]) -> dict[str, float]:
+        """Means over receivers of the closed forms beside the bound [m]."""
+        naive_rms, naive_bias = self.naive_error_m(haps_lla)
+        return {
+            "mean_wls_rms_m": float(np.mean(self.wls_rms_m(haps_lla))),
+            "mean_naive_rms_m": float(np.mean(naive_rms)),
+            "mean_naive_bias_m": float(np.mean(naive_bias)),
+        }

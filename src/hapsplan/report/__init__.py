@@ -13,6 +13,7 @@ notebook as well as from :func:`write_all`. One module per kind of figure:
                                 ``fig_crlb_by_count_over_generations`` (Fig. 4),
                                 ``fig_crlb_by_count_final`` (Fig. 5), ``fig_crlb_over_time``
 :mod:`~hapsplan.report.sky`     ``fig_skyplot``, ``sky_mask``
+:mod:`~.achieved`               ``fig_achieved_by_count`` (with ``simulate.json``)
 :mod:`~hapsplan.report.view3d`  ``write_view3d`` (plotly)
 :mod:`~.morphology`             ``fig_los_vs_elevation``: LOS of the ITU-R P.1410 cities
                                 (not part of a run's report)
@@ -36,6 +37,7 @@ from numpy.typing import ArrayLike
 from hapsplan import rundir
 from hapsplan._format import number_text
 from hapsplan.receivers import WALL_STREET_ROI_LLA
+from hapsplan.report.achieved import fig_achieved_by_count
 from hapsplan.report.convergence import (
     fig_count_over_generations,
     fig_crlb_by_count_final,
@@ -53,6 +55,7 @@ from hapsplan.report.style import (
     new_figure,
     render_figure,
     save_figure,
+    write_figure,
 )
 from hapsplan.report.view3d import write_view3d
 from hapsplan.rundir import FIGURES, History, read_history, summary_float
@@ -82,9 +85,11 @@ __all__ = [
     "fig_skyplot",
     "fig_haps_plan",
     "fig_crlb_over_time",
+    "fig_achieved_by_count",
     "new_figure",
     "render_figure",
     "save_figure",
+    "write_figure",
     "figure_style",
     "write_view3d",
     "write_report_html",
@@ -116,6 +121,7 @@ def build_figures(
     history: History | None,
     *,
     roi_lla: ArrayLike | None = None,
+    simulation: Mapping[str, Any] | None = None,
 ) -> dict[str, Figure]:
     """All figures of a run, by file stem (see :data:`FIGURES`).
 
@@ -129,6 +135,8 @@ def build_figures(
         The per-generation record; without it the two per-generation figures are left out.
     roi_lla : (V, 2) float, optional
         Region of interest (lat, lon) [deg].
+    simulation : mapping, optional
+        ``simulate.json`` of the run; with it, ``fig_achieved_by_count`` is drawn.
 
     Returns
     -------
@@ -160,6 +168,10 @@ def build_figures(
     if summary.get("by_epoch"):
         figs["fig_crlb_over_time"] = fig_crlb_over_time(
             summary["by_epoch"], threshold, chosen_label=label
+        )
+    if simulation and simulation.get("results"):
+        figs["fig_achieved_by_count"] = fig_achieved_by_count(
+            simulation["results"], threshold, trials=simulation.get("trials")
         )
     return figs
 
@@ -215,6 +227,11 @@ def figure_captions(scenario: Scenario, summary: Mapping[str, Any]) -> dict[str,
         f"{region.alt_max_m / 1000:g} km (light)",
         "fig_crlb_over_time": f"Average 3D CRLB at each epoch, satellites only and with the "
         f"chosen {k} HAPS; dashed: τ = {tau}",
+        "fig_achieved_by_count": "Mean over receivers of the 3D CRLB and of the RMS error that "
+        "receivers achieve (Monte Carlo of 'hapsplan simulate', first epoch), satellites only "
+        "(0) and with each count's best configuration: maximum likelihood on the exact "
+        "mixture likelihood, the mean-corrected WLS (rings: its closed form) and a naive "
+        f"least squares that does not know which links are NLOS; dashed: τ = {tau}",
     }
 
 
@@ -225,7 +242,7 @@ def write_all(
     summary: Mapping[str, Any],
     config: RunConfig | None = None,
 ) -> list[Path]:
-    """Write every figure (PNG 200 dpi and PDF), ``report.html`` and ``view3d.html``.
+    """Write every figure (``[output] formats``: PNG 200 dpi, PDF), the report and 3D view.
 
     Called by :func:`hapsplan.runner.run_experiment` at the end of a run. Every file is
     written atomically. ``config.output.figures`` and ``config.output.report`` choose the
@@ -240,8 +257,8 @@ def write_all(
     summary : mapping
         The run summary (in memory or as read from ``summary.json``).
     config : RunConfig, optional
-        The run configuration (ROI and output switches); default: all outputs, the Wall
-        Street ROI.
+        The run configuration (ROI, output switches and figure formats); default: all
+        outputs, PNG figures, the Wall Street ROI.
 
     Returns
     -------
@@ -256,12 +273,16 @@ def write_all(
     history = read_history(history_path) if history_path.exists() else None
     # the ROI the scenario's receivers were drawn in (a city file's interior, say), if known
     roi = scenario.provenance.get("roi_lla") or _roi_of(config)
+    simulate_path = run_dir / rundir.SIMULATE
+    simulation = rundir.read_summary(simulate_path) if simulate_path.is_file() else None
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
-    for stem, fig in build_figures(scenario, summary, history, roi_lla=roi).items():
+    figures = build_figures(scenario, summary, history, roi_lla=roi, simulation=simulation)
+    formats = ("png",) if config is None else tuple(config.output.formats)
+    for stem, fig in figures.items():
         if want_figures:
-            png_path, pdf_path, png = save_figure(fig, run_dir / stem)
-            written += [png_path, pdf_path]
+            paths, png = write_figure(fig, run_dir / stem, formats)
+            written += paths
         else:
             png = render_figure(fig, "png")
         pngs[stem] = png
@@ -273,6 +294,7 @@ def write_all(
                 summary,
                 pngs,
                 captions=figure_captions(scenario, summary),
+                simulation=simulation,
             )
         )
     return written

@@ -11,7 +11,7 @@ from typing import Any
 from hapsplan import __version__
 from hapsplan._format import number_text
 from hapsplan.report.style import PNG_DPI
-from hapsplan.rundir import FIGURES, atomic_write_text, summary_float
+from hapsplan.rundir import FIGURES, SIMULATE_FIGURES, atomic_write_text, summary_float
 
 __all__ = ["write_report_html"]
 
@@ -197,6 +197,94 @@ def _settings_rows(summary: Mapping[str, Any]) -> list[list[Any]]:
     return rows
 
 
+def _achievable_parts(
+    summary: Mapping[str, Any], simulation: Mapping[str, Any] | None
+) -> list[str]:
+    """'Beyond the bound': the closed forms per count and, if simulated, the Monte Carlo."""
+    by_count = summary.get("by_count", {})
+    rows = []
+    for label, entry in [("0 (satellites only)", _satellite_only_entry(summary))] + [
+        (int(k), v) for k, v in sorted(by_count.items(), key=lambda kv: int(kv[0]))
+    ]:
+        if not entry or "wls_rms" not in entry:
+            continue
+        crlb = entry.get("mean_m")
+        wls = entry["wls_rms"].get("mean_m")
+        rows.append(
+            [
+                label,
+                number_text(crlb, 2),
+                number_text(wls, 2),
+                number_text(summary_float(wls) / summary_float(crlb), 2),
+                number_text(entry["naive_rms"].get("mean_m"), 2),
+                number_text(entry["naive_bias"].get("mean_m"), 2),
+            ]
+        )
+    if not rows:
+        return []
+    parts = [
+        "<h2>Beyond the bound: what receivers achieve</h2>",
+        '<p class="small">The bound is what an efficient estimator reaches. Closed forms for '
+        "the same links (means over receivers, metres; docs/achievable.md): the RMS error "
+        "of a weighted least squares that knows which links are NLOS, subtracts their "
+        "mixture mean and weights by the mixture variance (WLS), and the RMS error and bias "
+        "of a naive least squares that does not know which links are NLOS (weights of the "
+        "nominal LOS variance, no mean subtracted). Planned for: "
+        f"{_text(summary.get('metric', 'crlb'))}.</p>",
+        _table(["HAPS", "CRLB", "WLS", "WLS / CRLB", "Naive RMS", "Naive bias"], rows),
+    ]
+    results = (simulation or {}).get("results") or []
+    if results:
+        sim_rows = [
+            [
+                r["count"],
+                number_text(r.get("crlb_mean_m"), 2),
+                number_text(r.get("ml_rmse_mean_m"), 2),
+                number_text(r.get("wls_rmse_mean_m"), 2),
+                number_text(r.get("naive_rmse_mean_m"), 2),
+                number_text(r.get("ml_p95_m"), 2),
+                number_text(r.get("ml_ratio_mean"), 2),
+                number_text(r.get("wls_ratio_mean"), 2),
+                number_text(r.get("naive_ratio_mean"), 2),
+            ]
+            for r in results
+        ]
+        parts += [
+            f'<p class="small">Monte Carlo (hapsplan simulate, {_text(simulation.get("trials"))}'
+            f" trials per receiver, seed {_text(simulation.get('seed'))}, epoch "
+            f"{_text(simulation.get('epoch_utc'))}): RMS error of maximum likelihood on the "
+            "exact mixture likelihood (ML), the WLS and the naive least squares, means over "
+            "receivers; ML p95 over all receivers and trials; ratios: per-receiver RMS error "
+            "over the bound, averaged.</p>",
+            _table(
+                [
+                    "HAPS",
+                    "CRLB",
+                    "ML",
+                    "WLS",
+                    "Naive",
+                    "ML p95",
+                    "ML / CRLB",
+                    "WLS / CRLB",
+                    "Naive / CRLB",
+                ],
+                sim_rows,
+            ),  # fmt: skip
+        ]
+    return parts
+
+
+def _satellite_only_entry(summary: Mapping[str, Any]) -> dict[str, Any] | None:
+    if "satellite_only_wls_rms" not in summary:
+        return None
+    return {
+        "mean_m": summary.get("satellite_only_mean_crlb_m"),
+        "wls_rms": summary["satellite_only_wls_rms"],
+        "naive_rms": summary["satellite_only_naive_rms"],
+        "naive_bias": summary["satellite_only_naive_bias"],
+    }
+
+
 def _png_width_px(png: bytes) -> int:
     """Pixel width from a PNG header (0 when the bytes are not a PNG)."""
     if len(png) < 24 or png[:8] != b"\x89PNG\r\n\x1a\n":
@@ -211,6 +299,7 @@ def write_report_html(
     *,
     captions: Mapping[str, str] | None = None,
     view3d_name: str | None = "view3d.html",
+    simulation: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write ``report.html``: one self-contained page (figures inlined, CSS inline).
 
@@ -226,6 +315,8 @@ def write_report_html(
         Figure stem -> caption (default: the titles in :data:`FIGURES`).
     view3d_name : str or None
         Relative link to the 3D view, or ``None`` for no link.
+    simulation : mapping, optional
+        ``simulate.json`` of the run (``hapsplan simulate``), tabulated when given.
 
     Returns
     -------
@@ -305,6 +396,7 @@ def write_report_html(
             highlight=chosen_row,
         )
     )
+    parts += _achievable_parts(summary, simulation)
     haps = best.get("haps") or []
     if haps:
         parts.append("<h2>Chosen HAPS</h2>")
@@ -331,13 +423,13 @@ def write_report_html(
         )
     for n, (stem, png) in enumerate(figures.items(), start=1):
         data = base64.b64encode(png).decode("ascii")
-        caption = (captions or {}).get(stem) or FIGURES.get(stem, stem)
+        caption = (captions or {}).get(stem) or {**FIGURES, **SIMULATE_FIGURES}.get(stem, stem)
         # show figures at a print-like size: 1 in of figure = _CSS_PX_PER_IN CSS pixels
         width = round(_png_width_px(png) / PNG_DPI * _CSS_PX_PER_IN)
         size = f' width="{width}"' if width else ""
         parts.append(
             f'<figure><img src="data:image/png;base64,{data}"{size} '
-            f'alt="{_text(FIGURES.get(stem, stem))}">'
+            f'alt="{_text({**FIGURES, **SIMULATE_FIGURES}.get(stem, stem))}">'
             f"<figcaption>Figure {n}. {_text(caption)} (<code>{_text(stem)}.png</code>, "
             f"<code>{_text(stem)}.pdf</code>)</figcaption></figure>"
         )
