@@ -234,7 +234,7 @@ def test_run_refuses_a_folder_that_holds_a_run(tmp_path, capsys, reference, smal
     err = capsys.readouterr().err
     assert rc == 2
     assert err == (
-        f"hapsplan: {reference} already holds a run; choose another --out or use --resume\n"
+        f"hapsplan: {reference} already holds a run; choose another --out or use --resume.\n"
     )
     assert {p.name: p.stat().st_mtime_ns for p in reference.iterdir()} == before
 
@@ -267,7 +267,7 @@ def test_library_run_prints_nothing_and_the_cli_prints_progress(tmp_path, capsys
 def test_resume_of_a_folder_without_a_checkpoint_is_bad_input(tmp_path, capsys):
     rc = cli.main(["run", "--resume", str(tmp_path)])
     assert rc == 2
-    assert capsys.readouterr().err == f"hapsplan: {tmp_path} has no {CHECKPOINT} to resume from\n"
+    assert capsys.readouterr().err == f"hapsplan: {tmp_path} has no {CHECKPOINT} to resume from.\n"
 
 
 #: ``python -m hapsplan`` with each generation slowed by 0.3 s, so that a signal can be sent
