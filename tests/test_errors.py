@@ -87,3 +87,41 @@ def test_invalid_mixtures_are_rejected(args, message):
 def test_invalid_gaussian_is_rejected():
     with pytest.raises(ValueError, match="sigma_m > 0"):
         Gaussian(-1.0)
+
+
+# ------------------------------------------------------ numpy kernels, SciPy's floats exactly
+def test_logsumexp_kernel_gives_scipys_floats_bit_for_bit():
+    from scipy.special import logsumexp
+
+    from hapsplan.errors import _logsumexp
+
+    rng = np.random.default_rng(7)
+    cases = [
+        rng.normal(scale=30.0, size=(257, 3)),
+        rng.normal(scale=800.0, size=(64, 5)),  # terms far below the largest
+        np.array([[0.0, 0.0, -1.0], [-np.inf, -np.inf, -np.inf], [2.0, -np.inf, 2.0]]),
+        np.array([[np.inf, 1.0], [np.nan, 0.0], [-1e308, -1e308]]),
+        np.array([1.5, -3.0, 1.5]),  # 1-D, a tie for the largest
+    ]
+    for a in cases:
+        for keepdims in (False, True):
+            ours = _logsumexp(a, keepdims=keepdims)
+            theirs = logsumexp(a, axis=-1, keepdims=keepdims)
+            np.testing.assert_array_equal(ours, theirs)
+            assert np.shape(ours) == np.shape(theirs)
+
+
+def test_simpson_kernel_gives_scipys_floats_bit_for_bit():
+    from scipy.integrate import simpson
+
+    from hapsplan.errors import _simpson_odd
+
+    rng = np.random.default_rng(3)
+    for n in (3, 5, 2001, 4097):
+        x = np.linspace(-40.0, 55.0, n)
+        y = np.exp(-0.5 * (x / 7.0) ** 2) * (1 + rng.random(n))
+        assert _simpson_odd(y, x) == float(simpson(y, x=x))
+        x_uneven = np.sort(rng.uniform(-1.0, 1.0, n))
+        assert _simpson_odd(y, x_uneven) == float(simpson(y, x=x_uneven))
+    with pytest.raises(ValueError, match="odd number"):
+        _simpson_odd(np.ones(4), np.arange(4.0))

@@ -27,7 +27,9 @@ from hapsplan.scenario import Scenario
 SMALL = {
     "receivers": {"count": 10},
     "optimizer": {"population": 8, "generations": 6},
-    "output": {"figures": False, "report": False},
+    # a checkpoint after every generation, so that these tests can stop a run at any one;
+    # the default time-based policy has its own test
+    "output": {"figures": False, "report": False, "checkpoint_interval_s": 0.0},
 }
 TIMING_KEYS = ("elapsed_s", "timing_s", "run_dir")
 
@@ -44,7 +46,9 @@ def comparable(summary: dict) -> dict:
     out = {k: v for k, v in summary.items() if k not in TIMING_KEYS}
     settings = dict(out["settings"])
     config = dict(settings["config"])
-    config["output"] = {k: v for k, v in config["output"].items() if k != "dir"}
+    config["output"] = {
+        k: v for k, v in config["output"].items() if k not in ("dir", "checkpoint_interval_s")
+    }
     settings["config"] = config
     settings["overrides"] = {k: v for k, v in settings["overrides"].items() if k != "output.dir"}
     out["settings"] = settings
@@ -125,6 +129,56 @@ def test_interrupt_then_resume_gives_the_uninterrupted_result(tmp_path, referenc
     assert comparable(written(summary)) == comparable(read_summary(reference))
     assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
     assert (run_dir / CHECKPOINT).read_text() != ""
+    ref_state = json.loads((reference / CHECKPOINT).read_text())["state"]
+    assert json.loads((run_dir / CHECKPOINT).read_text())["state"] == ref_state
+
+
+def test_checkpoints_by_time_and_on_ctrl_c_resume_to_the_uninterrupted_result(
+    tmp_path, reference, monkeypatch
+):
+    """With ``checkpoint_interval_s`` the checkpoint is written at the start, then only once
+    that much time has passed, after the last generation and on Ctrl-C; resuming from such a
+    checkpoint gives the uninterrupted run exactly."""
+    from hapsplan import optimize, runner
+
+    clock = {"t": 0.0}  # every generation takes 1 s on this clock
+    real_step = optimize.ASDNSGA2.step
+
+    def step(self, state):
+        clock["t"] += 1.0
+        return real_step(self, state)
+
+    monkeypatch.setattr(optimize.ASDNSGA2, "step", step)
+    monkeypatch.setattr(runner, "time", type("Clock", (), {"perf_counter": lambda: clock["t"]}))
+    saved: list[int] = []
+    real_replace = os.replace
+
+    def replace(src, dst):
+        if Path(dst).name == CHECKPOINT:
+            saved.append(json.loads(Path(src).read_text())["state"]["generation"])
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(rundir.os, "replace", replace)
+    by_time = small_config(output={"checkpoint_interval_s": 2.5})
+    run_experiment(by_time, tmp_path / "whole")
+    assert saved == [0, 3, 6]  # t = 0, 3 (>= 2.5 after 0) and the last generation
+    assert comparable(read_summary(tmp_path / "whole")) == comparable(read_summary(reference))
+
+    saved.clear()
+
+    def ctrl_c(state):
+        if state.generation == 5:
+            raise KeyboardInterrupt
+
+    run_dir = tmp_path / "run"
+    with pytest.raises(RunInterrupted) as info:
+        run_experiment(by_time, run_dir, on_generation=ctrl_c)
+    assert saved == [0, 3, 5]  # Ctrl-C writes the last complete generation
+    assert info.value.generation == 5 == checkpoint_generation(run_dir)
+    summary = run_experiment(None, run_dir, resume=True)
+    assert saved == [0, 3, 5, 6]
+    assert comparable(written(summary)) == comparable(read_summary(reference))
+    assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
     ref_state = json.loads((reference / CHECKPOINT).read_text())["state"]
     assert json.loads((run_dir / CHECKPOINT).read_text())["state"] == ref_state
 
@@ -397,7 +451,9 @@ def test_multi_epoch_run_reports_each_epoch_and_plots_them(tmp_path, aggregate):
         "window_step_s": 4 * 3600.0,
         "time_aggregate": aggregate,
     }
-    config = small_config(orbits=orbits, output={"figures": aggregate == "mean"})
+    config = small_config(
+        orbits=orbits, output={"figures": aggregate == "mean", "formats": ["png", "pdf"]}
+    )
     summary = run_experiment(config, tmp_path / "run")
     epochs = ["2026-03-09T12:00:00Z", "2026-03-09T16:00:00Z", "2026-03-09T20:00:00Z"]
     assert summary["settings"]["epochs_utc"] == epochs

@@ -459,8 +459,26 @@ class OutputConfig(_Section):
     """What a run writes."""
 
     dir: Path | None = Field(None, description="Run folder; empty = runs/<timestamp>.")
-    figures: bool = Field(True, description="Write the figures (PNG and PDF).")
+    figures: bool = Field(True, description="Write the figures (in each of formats).")
     report: bool = Field(True, description="Write report.html and the 3D view.")
+    formats: list[Literal["png", "pdf"]] = Field(
+        ["png"],
+        min_length=1,
+        description='Figure file formats: "png" (200 dpi) and/or "pdf" (vector, slower).',
+    )
+    checkpoint_interval_s: float = Field(
+        5.0,
+        ge=0.0,
+        description="Least time between two checkpoints during a run [s] (0 = every "
+        "generation); the last generation and Ctrl-C are always written.",
+    )
+
+    @field_validator("formats")
+    @classmethod
+    def _distinct_formats(cls, value: list[str]) -> list[str]:
+        if len(set(value)) != len(value):
+            raise ValueError(f"formats lists a format twice: {value}")
+        return value
 
 
 class RunConfig(_Section):

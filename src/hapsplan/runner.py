@@ -61,8 +61,9 @@ __all__ = [
 #: Least time between two refreshes of history.csv during a run [s].
 HISTORY_REFRESH_S = 1.0
 
-#: ``progress(record, total_generations)``, called after each generation, with that generation's :class:`hapsplan.optimize.GenerationRecord` and the
-#: number of generations the run will have.
+#: ``progress(record, total_generations)``, called after each generation with that
+#: generation's :class:`hapsplan.optimize.GenerationRecord` and the number of generations
+#: the run will have.
 ProgressCallback = Callable[[Any, int], None]
 
 

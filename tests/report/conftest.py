@@ -145,6 +145,7 @@ def run(tmp_path_factory):
         dir=out,
         written=written,
         scenario=scenario,
+        scenario_config=config,
         summary=summary,
         history=report.read_history(out / "history.csv"),
     )

@@ -16,7 +16,7 @@ from hapsplan.runner import run_experiment
 # ----------------------------------------------------------------------------- run outputs
 def test_write_all_writes_the_expected_files(run):
     stems = [*report.FIGURES]  # two epochs: fig_crlb_over_time included
-    expected = {f"{s}.{ext}" for s in stems for ext in ("png", "pdf")}
+    expected = {f"{s}.png" for s in stems}  # [output] formats: PNG by default
     expected |= {"report.html", "view3d.html"}
     assert {p.name for p in run.written} == expected
     assert all(p.parent == run.dir and p.stat().st_size > 0 for p in run.written)
@@ -25,6 +25,20 @@ def test_write_all_writes_the_expected_files(run):
     os.umask(umask)
     assert {stat.S_IMODE(p.stat().st_mode) for p in run.written} == {0o666 & ~umask}
     assert not list(run.dir.glob(".*.tmp"))
+
+
+def test_write_all_writes_the_formats_asked_for_and_the_report_names_them(run, tmp_path):
+    output = run.scenario_config.output.model_copy(update={"formats": ["pdf"]})
+    config = run.scenario_config.model_copy(update={"output": output})
+    for name in ("config.toml", "history.csv", "summary.json"):
+        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    written = report.write_all(tmp_path, scenario=run.scenario, summary=run.summary, config=config)
+    figures = {p.name for p in written if p.name.startswith("fig_")}
+    assert figures == {f"{s}.pdf" for s in report.FIGURES}
+    assert all((tmp_path / f).read_bytes()[:5] == b"%PDF-" for f in figures)
+    page = (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert "as PDF." in page and "fig_skyplot.pdf" in page and "fig_skyplot.png" not in page
+    assert "fig_skyplot.png" in (run.dir / "report.html").read_text(encoding="utf-8")
 
 
 def test_history_roundtrip(run):

@@ -295,6 +295,7 @@ def write_all(
                 pngs,
                 captions=figure_captions(scenario, summary),
                 simulation=simulation,
+                formats=formats if want_figures else (),
             )
         )
     return written

@@ -300,6 +300,7 @@ def write_report_html(
     captions: Mapping[str, str] | None = None,
     view3d_name: str | None = "view3d.html",
     simulation: Mapping[str, Any] | None = None,
+    formats: Sequence[str] = ("png",),
 ) -> Path:
     """Write ``report.html``: one self-contained page (figures inlined, CSS inline).
 
@@ -317,6 +318,9 @@ def write_report_html(
         Relative link to the 3D view, or ``None`` for no link.
     simulation : mapping, optional
         ``simulate.json`` of the run (``hapsplan simulate``), tabulated when given.
+    formats : sequence of str
+        The figure files in the run folder (``[output] formats``), named under each figure;
+        empty when no figure files were written.
 
     Returns
     -------
@@ -418,8 +422,15 @@ def write_report_html(
     if view3d_name:
         parts.append(
             f'<p>Interactive 3D view (opens offline): <a href="{_text(view3d_name)}">'
-            f"{_text(view3d_name)}</a>. Each figure is also in the run folder as PNG and "
-            "PDF.</p>"
+            f"{_text(view3d_name)}</a>."
+            + (
+                " Each figure is also in the run folder as "
+                + " and ".join(f.upper() for f in formats)
+                + "."
+                if formats
+                else ""
+            )
+            + "</p>"
         )
     for n, (stem, png) in enumerate(figures.items(), start=1):
         data = base64.b64encode(png).decode("ascii")
@@ -427,11 +438,12 @@ def write_report_html(
         # show figures at a print-like size: 1 in of figure = _CSS_PX_PER_IN CSS pixels
         width = round(_png_width_px(png) / PNG_DPI * _CSS_PX_PER_IN)
         size = f' width="{width}"' if width else ""
+        names = ", ".join(f"<code>{_text(stem)}.{_text(f)}</code>" for f in formats)
+        files = f" ({names})" if names else ""
         parts.append(
             f'<figure><img src="data:image/png;base64,{data}"{size} '
             f'alt="{_text({**FIGURES, **SIMULATE_FIGURES}.get(stem, stem))}">'
-            f"<figcaption>Figure {n}. {_text(caption)} (<code>{_text(stem)}.png</code>, "
-            f"<code>{_text(stem)}.pdf</code>)</figcaption></figure>"
+            f"<figcaption>Figure {n}. {_text(caption)}{files}</figcaption></figure>"
         )
     parts.append("</body></html>\n")
     path = Path(path)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import io
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -34,6 +34,7 @@ __all__ = [
     "new_figure",
     "render_figure",
     "save_figure",
+    "write_figure",
 ]
 
 #: Width of one IEEE column [in].
@@ -154,6 +155,40 @@ def render_figure(fig: Figure, fmt: str) -> bytes:
     with figure_style():
         fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=metadata)
     return buf.getvalue()
+
+
+def write_figure(
+    fig: Figure, stem: Path, formats: Sequence[str] = ("png",)
+) -> tuple[list[Path], bytes]:
+    """Write a figure as ``stem.<format>`` for each of ``formats``, each atomically.
+
+    PNG is rendered once and also returned (the report embeds it); PDF only when asked for,
+    as its font subsetting costs about as much as the PNG itself.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    stem : Path
+        Output path without suffix.
+    formats : sequence of {"png", "pdf"}
+        The files to write (``[output] formats``).
+
+    Returns
+    -------
+    paths : list of Path
+        The files written, in the order of ``formats``.
+    png_bytes : bytes
+        The PNG (rendered even when ``"png"`` is not among ``formats``).
+    """
+    stem = Path(stem)
+    png = render_figure(fig, "png")
+    paths = []
+    for fmt in formats:
+        path = stem.with_name(f"{stem.name}.{fmt}")
+        atomic_write_bytes(path, png if fmt == "png" else render_figure(fig, fmt))
+        paths.append(path)
+    return paths, png
 
 
 def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path, bytes]:
