@@ -60,6 +60,13 @@ A run that raises is retried once (Dask ``retries=1``); if it fails again its ro
 ``hapsplan sweep --resume`` skips runs whose folder holds a complete ``summary.json`` and
 runs the others; a run interrupted mid-way continues from its checkpoint (``hapsplan run
 --resume``) to the result an uninterrupted run gives.
+
+Ctrl-C ends the command with one line. The local cluster's worker processes start ignoring
+SIGINT (a Ctrl-C while they start, a few seconds, is ignored), so only this process stops
+and shuts them down; the temporary files of writers killed then are removed, and each
+unfinished run's row in ``sweep.csv`` says ``interrupted`` (its folder holds a checkpoint,
+or nothing yet) or stays ``pending`` (never started). Every run folder is thus complete or
+resumable.
 """
 
 from hapsplan.sweep.execute import (
