@@ -38,6 +38,8 @@ __all__ = [
     "enu_to_lla",
     "look_angles",
     "enu_look_angles",
+    "above_elevation_mask",
+    "elevation_mask",
 ]
 
 
@@ -229,3 +231,65 @@ def enu_look_angles(d_enu_m: ArrayLike) -> NDArray[np.float64]:
         Azimuth [deg], elevation [deg], range [m] in that frame.
     """
     return _angles_from_enu(np.asarray(d_enu_m, dtype=float))
+
+
+def above_elevation_mask(
+    unit_to_source: ArrayLike, receiver_up: ArrayLike, mask_deg: float
+) -> NDArray[np.bool_]:
+    """Whether each source is at or above the elevation mask of each receiver.
+
+    The one elevation-mask rule of hapsplan: every caller (satellites and HAPS in
+    :class:`hapsplan.scenario.Scenario`, :func:`elevation_mask`,
+    :func:`hapsplan.orbits.visible_mask`) goes through it. A source is kept when
+    ``sin(el) = u . up >= sin(mask_deg)``, with ``up`` the receiver's own geodetic up (not
+    the frame origin's; ``docs/theory.md`` §2), so a source exactly on the mask is kept.
+
+    Parameters
+    ----------
+    unit_to_source : (..., N, M, 3) float
+        Unit vectors from each of ``N`` receivers to each of ``M`` sources [-], in any
+        Cartesian frame (ECEF, or a local ENU frame); leading axes (candidates) broadcast.
+    receiver_up : (N, 3) float
+        Each receiver's geodetic up, a unit vector in the same frame [-].
+    mask_deg : float
+        Elevation mask [deg].
+
+    Returns
+    -------
+    (..., N, M) bool
+        True where the source's elevation is at least ``mask_deg``.
+    """
+    sin_el = np.einsum("...nmj,nj->...nm", unit_to_source, receiver_up)
+    return sin_el >= np.sin(np.radians(mask_deg))
+
+
+def elevation_mask(
+    rx_ecef_m: ArrayLike, src_ecef_m: ArrayLike, mask_deg: float
+) -> NDArray[np.bool_]:
+    """Whether each source is at or above the elevation mask of each receiver (ECEF input).
+
+    :func:`above_elevation_mask` on ECEF positions: each receiver's up is its geodetic up at
+    its own latitude and longitude (:func:`ecef_to_lla`).
+
+    Parameters
+    ----------
+    rx_ecef_m : (N, 3) or (3,) float
+        Receiver ECEF positions [m].
+    src_ecef_m : (M, 3) or (3,) float
+        Source ECEF positions [m].
+    mask_deg : float
+        Elevation mask [deg].
+
+    Returns
+    -------
+    (N, M) bool
+        ``el >= mask_deg``, the geometric elevation (no refraction, no terrain).
+    """
+    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))
+    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))
+    rx_lla = ecef_to_lla(rx)
+    up = enu_rotation(rx_lla[:, 0], rx_lla[:, 1])[:, 2]  # (N, 3) ECEF
+    d = src[None, :, :] - rx[:, None, :]  # (N, M, 3)
+    rng = np.sqrt(np.einsum("nmj,nmj->nm", d, d))
+    unit = d / np.where(rng > 0.0, rng, 1.0)[..., None]
+    return above_elevation_mask(unit, up, mask_deg)

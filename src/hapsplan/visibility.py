@@ -47,7 +47,9 @@ import numpy as np
 import shapely
 from numpy.typing import ArrayLike, NDArray
 
-from hapsplan.geodesy import look_angles
+# The elevation mask is part of the visibility API; its one implementation is in geodesy, so
+# that orbits, visibility and the scenario share it (docs/theory.md §2).
+from hapsplan.geodesy import elevation_mask
 
 __all__ = [
     "RAY_START_OFFSET_M",
@@ -394,30 +396,6 @@ def los_matrix(
     rr = np.broadcast_to(rx[:, None, :], (n, m, 3)).reshape(-1, 3)
     ss = np.broadcast_to(src[None, :, :], (n, m, 3)).reshape(-1, 3)
     return los_pairs(engine, rr, ss, n_threads=n_threads).reshape(n, m)
-
-
-def elevation_mask(
-    rx_ecef_m: ArrayLike, src_ecef_m: ArrayLike, mask_deg: float
-) -> NDArray[np.bool_]:
-    """Whether each source is at or above the elevation mask of each receiver.
-
-    Parameters
-    ----------
-    rx_ecef_m : (N, 3) float
-        Receiver ECEF positions [m].
-    src_ecef_m : (M, 3) float
-        Source ECEF positions [m].
-    mask_deg : float
-        Elevation mask [deg].
-
-    Returns
-    -------
-    (N, M) bool
-        ``el >= mask_deg``, the geometric elevation taken from each receiver's own geodetic
-        up (:func:`hapsplan.geodesy.look_angles`; ``docs/theory.md`` §2).
-    """
-    el_deg = look_angles(rx_ecef_m, src_ecef_m)[..., 1]
-    return el_deg >= mask_deg
 
 
 def graze_shrunk_prisms(

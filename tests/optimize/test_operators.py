@@ -123,6 +123,45 @@ def test_polynomial_mutation_distribution_bounds_and_mask():
     assert np.all(masked[~mask] == 0.5) and np.mean(masked[mask] != 0.5) > 0.99
 
 
+def _pm_cdf(t, y, lower, upper, eta):
+    """Closed-form CDF of Deb and Agrawal's bounded polynomial mutation of gene ``y``.
+
+    With ``d1 = (y - lower) / w`` and ``d2 = (upper - y) / w`` (``w = upper - lower``),
+    inverting ``delta_q(u)`` of each branch gives, for a step ``x >= 0`` [w],
+    ``P(delta_q <= -x) = ((1 - x)^(eta+1) - (1 - d1)^(eta+1)) / (2 (1 - (1 - d1)^(eta+1)))``
+    and ``P(delta_q >= x)`` the same with ``d2``: the step is bounded by ``-d1`` below and
+    ``d2`` above, and each side carries half of the mass.
+    """
+    w = upper - lower
+    d1, d2 = (y - lower) / w, (upper - y) / w
+    p = eta + 1.0
+    x = np.asarray(t, dtype=float) - y
+    below = np.clip(-x / w, 0.0, d1)
+    above = np.clip(x / w, 0.0, d2)
+    left = ((1.0 - below) ** p - (1.0 - d1) ** p) / (2.0 * (1.0 - (1.0 - d1) ** p))
+    right = ((1.0 - above) ** p - (1.0 - d2) ** p) / (2.0 * (1.0 - (1.0 - d2) ** p))
+    return np.where(x < 0.0, left, 1.0 - right)
+
+
+@pytest.mark.parametrize(("y", "eta"), [(10.6, 20.0), (13.5, 5.0)])
+def test_polynomial_mutation_off_centre_follows_the_closed_form_distribution(y, eta):
+    """At an off-centre gene the two bound distances differ, so the two sides of the
+    distribution differ: a Kolmogorov-Smirnov test against the closed form (fixed seed), and
+    each side's share of mass and largest step, checked against the bounds."""
+    from scipy import stats
+
+    lower, upper = 10.0, 14.0  # gene at 15 % or 87.5 % of its range
+    out = polynomial_mutation(np.full(40_000, y), lower, upper, eta, np.random.default_rng(11))
+    ks = stats.kstest(out, lambda t: _pm_cdf(t, y, lower, upper, eta))
+    assert ks.pvalue > 0.01, ks
+    # the CDF of the mirrored gene (bound distances swapped) is rejected by the same sample
+    y_swapped = lower + upper - y
+    swapped = stats.kstest(out, lambda t: _pm_cdf(t - y + y_swapped, y_swapped, lower, upper, eta))
+    assert swapped.pvalue < 1e-6
+    assert np.mean(out < y) == pytest.approx(0.5, abs=0.01)
+    assert out.min() >= lower and out.max() <= upper
+
+
 def test_round_count_half_up_and_clip():
     x = np.array([0.5, 0.99, 1.49, 1.5, 2.5, 3.5, 7.5, 8.49, 8.5, -3.0, 12.0])
     np.testing.assert_array_equal(round_count(x, 1, 8), [1, 1, 1, 2, 3, 4, 8, 8, 8, 1, 8])

@@ -20,7 +20,7 @@ from typing import Protocol, Self, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hapsplan.geodesy import look_angles
+from hapsplan.geodesy import elevation_mask
 from hapsplan.orbits.timescales import as_utc
 
 __all__ = ["SYSTEMS", "SatelliteSet", "Constellation", "ConstellationBase", "visible_mask"]
@@ -299,10 +299,11 @@ def visible_mask(rx_ecef_m: ArrayLike, sat_ecef_m: ArrayLike, mask_deg: float) -
     Returns
     -------
     (N, M) bool
-        True where the elevation is >= ``mask_deg``.
+        True where the elevation is >= ``mask_deg``
+        (:func:`hapsplan.geodesy.elevation_mask`, the one mask rule of hapsplan).
     """
     sats = np.asarray(sat_ecef_m, dtype=float).reshape(-1, 3)
     rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))
     if sats.shape[0] == 0:
         return np.zeros((rx.shape[0], 0), dtype=bool)
-    return look_angles(rx, sats)[..., 1] >= float(mask_deg)
+    return elevation_mask(rx, sats, float(mask_deg))
