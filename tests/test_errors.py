@@ -125,3 +125,128 @@ def test_simpson_kernel_gives_scipys_floats_bit_for_bit():
         assert _simpson_odd(y, x_uneven) == float(simpson(y, x=x_uneven))
     with pytest.raises(ValueError, match="odd number"):
         _simpson_odd(np.ones(4), np.arange(4.0))
+
+
+# ------------------------------------------------- the score, sampling, the quadrature grid
+def _mixture_pdf_and_derivative(model, x):
+    """p(x) and p'(x) of a mixture written out from its definition (no log domain)."""
+    x = np.asarray(x, dtype=float)[..., None]
+    m, s, w = (np.asarray(v) for v in (model.means_m, model.sigmas_m, model.weights))
+    g = w * np.exp(-0.5 * ((x - m) / s) ** 2) / (s * np.sqrt(2 * np.pi))
+    return g.sum(-1), (g * (-(x - m) / s**2)).sum(-1)
+
+
+@pytest.mark.parametrize("model", [SAT_NLOS, HAPS_NLOS], ids=["satellite", "haps"])
+def test_score_and_log_pdf_match_the_density_written_out(model):
+    x = np.linspace(-60.0, 300.0, 721)
+    p, dp = _mixture_pdf_and_derivative(model, x)
+    np.testing.assert_allclose(model.log_pdf(x), np.log(p), rtol=1e-12)
+    np.testing.assert_allclose(model.score(x), dp / p, rtol=1e-9, atol=1e-15)
+    # and a central difference of the log density, to its truncation error
+    h = 1e-4
+    fd = (model.log_pdf(x + h) - model.log_pdf(x - h)) / (2 * h)
+    np.testing.assert_allclose(model.score(x), fd, rtol=1e-6, atol=1e-9)
+
+
+def test_sample_draws_n_errors_with_the_mixture_mean_and_variance():
+    rng = np.random.default_rng(3)
+    n = 400_000
+    x = SAT_NLOS.sample(rng, n)
+    assert x.shape == (n,)
+    mean = sum(w * m for w, m in zip(SAT_NLOS.weights, SAT_NLOS.means_m, strict=True))  # 40 m
+    var = SAT_NLOS.variance_m2
+    assert abs(x.mean() - mean) < 4 * np.sqrt(var / n)
+    assert x.var() == pytest.approx(var, rel=0.02)
+    # the share of draws near the far component's mean tracks its weight (0.1)
+    assert np.mean(x > 200.0) == pytest.approx(0.1 * 0.0548, abs=0.002)  # P(N(120,50) > 200)
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        # a 0.1 m component beside a 100 m one, far apart: the grid must follow the narrowest
+        GaussianMixture((0.0, 1000.0), (0.1, 100.0), (0.5, 0.5)),
+        GaussianMixture((-1000.0, -5.0), (80.0, 0.3), (0.3, 0.7)),
+        GaussianMixture((3.0, 4.5, 9.0), (0.7, 1.1, 2.0), (0.2, 0.5, 0.3)),
+    ],
+    ids=["narrow-right", "narrow-left", "close"],
+)
+def test_mixture_fisher_information_matches_an_independent_integral(model):
+    """psi = integral p'^2 / p, with p and p' written out and integrated adaptively piece by
+    piece around each component (scipy.integrate.quad), independent of the log-domain
+    score and of the Simpson grid."""
+
+    def integrand(x):
+        p, dp = _mixture_pdf_and_derivative(model, x)
+        return dp**2 / p if p > 0 else 0.0
+
+    edges = sorted(
+        {m + k * s for m, s in zip(model.means_m, model.sigmas_m, strict=True) for k in (-12, 12)}
+        | set(model.means_m)
+    )
+    ref = sum(quad(integrand, a, b, limit=500)[0] for a, b in zip(edges, edges[1:], strict=False))
+    assert fisher_information(model) == pytest.approx(ref, rel=1e-8)
+
+
+def test_fisher_information_refuses_other_types_with_a_sentence():
+    with pytest.raises(TypeError) as info:
+        fisher_information("gaussian")
+    assert str(info.value) == (
+        "fisher_information needs a Gaussian or GaussianMixture, got 'gaussian'"
+    )
+
+
+# ------------------------------------------------------------ construction and validation
+def test_mixture_stores_float_tuples_whatever_sequence_it_is_given():
+    a = GaussianMixture([20, 40], np.array([15, 20]), (1, 0))  # ints, a list, an array
+    b = GaussianMixture((20.0, 40.0), (15.0, 20.0), (1.0, 0.0))
+    for m in (a, b):
+        for values in (m.means_m, m.sigmas_m, m.weights):
+            assert isinstance(values, tuple) and all(type(v) is float for v in values)
+    assert a == b and hash(a) == hash(b)
+
+
+def test_a_zero_weight_component_is_allowed_and_changes_nothing():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # log(0) of the zero weight must not warn
+        two = GaussianMixture((20.0, 300.0), (15.0, 5.0), (1.0, 0.0))
+        x = np.linspace(-50.0, 350.0, 81)
+        one = Gaussian(15.0, 20.0).as_mixture()
+        np.testing.assert_allclose(two.log_pdf(x), one.log_pdf(x), rtol=1e-13)
+        np.testing.assert_allclose(two.score(x), one.score(x), rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ((0.0, 1.0), (1.0,), (1.0,)),
+            "a Gaussian mixture needs the same non-zero number of means, sigmas and weights, "
+            "got 2, 1 and 1",
+        ),
+        (((np.inf,), (1.0,), (1.0,)), "a Gaussian mixture needs finite means and sigmas"),
+        (
+            ((0.0, 1.0), (1.0, -2.0), (0.5, 0.5)),
+            "a Gaussian mixture needs every sigma > 0, got (1.0, -2.0)",
+        ),
+        (
+            ((0.0, 1.0), (1.0, 2.0), (1.2, -0.2)),  # sums to 1 with a negative weight
+            "Gaussian-mixture weights must be >= 0 and sum to 1, got (1.2, -0.2)",
+        ),
+    ],
+)
+def test_invalid_mixtures_say_what_is_wrong_in_one_sentence(args, message):
+    with pytest.raises(ValueError) as info:
+        GaussianMixture(*args)
+    assert str(info.value) == message
+
+
+def test_invalid_gaussians_say_what_is_wrong():
+    for sigma in (0.0, np.inf, np.nan):
+        with pytest.raises(ValueError, match=r"^a Gaussian error model needs sigma_m > 0, got "):
+            Gaussian(sigma)
+    with pytest.raises(ValueError) as info:
+        Gaussian(1.0, mean_m=np.nan)
+    assert str(info.value) == "a Gaussian error model needs a finite mean_m, got nan"

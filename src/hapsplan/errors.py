@@ -93,10 +93,12 @@ class GaussianMixture:
         if not (np.all(np.isfinite(means)) and np.all(np.isfinite(sigmas))):
             raise ValueError("a Gaussian mixture needs finite means and sigmas")
         if np.any(sigmas <= 0):
-            raise ValueError(f"a Gaussian mixture needs every sigma > 0, got {tuple(sigmas)}")
+            raise ValueError(
+                f"a Gaussian mixture needs every sigma > 0, got {tuple(sigmas.tolist())}"
+            )
         if np.any(weights < 0) or abs(weights.sum() - 1.0) > 1e-9:
             raise ValueError(
-                f"Gaussian-mixture weights must be >= 0 and sum to 1, got {tuple(weights)}"
+                f"Gaussian-mixture weights must be >= 0 and sum to 1, got {tuple(weights.tolist())}"
             )
         object.__setattr__(self, "means_m", tuple(means.tolist()))
         object.__setattr__(self, "sigmas_m", tuple(sigmas.tolist()))
