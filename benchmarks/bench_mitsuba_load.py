@@ -120,7 +120,7 @@ def _row(name: str, xml: Path, quick: bool) -> dict:
     )
     row = {
         "scene": name,
-        "ply_files": scene.load_report.loaded,
+        "ply_files": len(ET.parse(xml).getroot().findall("shape")),
         "triangles": len(scene.faces),
         "hapsplan_s": t_h,
         "trimesh_per_file_s": t_b,
