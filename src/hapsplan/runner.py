@@ -141,6 +141,7 @@ def run_experiment(
     on_generation: Callable[[Any], None] | None = None,
     scenario_factory: Callable[[RunConfig], Any] | None = None,
     on_summary: Callable[[dict[str, Any]], None] | None = None,
+    figure_processes: int | None = None,
 ) -> dict[str, Any]:
     """Run the optimisation a configuration describes and write its results.
 
@@ -169,6 +170,12 @@ def run_experiment(
     on_summary : callable, optional
         Called with the summary as soon as ``summary.json`` is written, before the figures,
         report and plan files (the command line prints the result line there).
+    figure_processes : int, optional
+        Worker processes that draw the figures (:mod:`hapsplan.report.workers`), started
+        with the optimisation so that their start-up overlaps it; 0 draws them in this
+        process; default: one per CPU (at most 4), none with fewer than 4 CPUs or inside a
+        daemonic process (a sweep's pool worker); see
+        :func:`hapsplan.report.workers.default_figure_workers`.
 
     Returns
     -------
@@ -214,6 +221,12 @@ def run_experiment(
     t_scenario = time.perf_counter() - t0
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
+    workers = None
+    if config.output.figures or config.output.report:
+        from hapsplan.report.workers import start_figure_workers
+
+        # started now, from config.toml: their imports and scenario overlap the optimisation
+        workers = start_figure_workers(run_dir, figure_processes)
 
     settings = optimizer_settings(config)
     spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
@@ -303,7 +316,9 @@ def run_experiment(
         if on_summary is not None:
             on_summary(summary)  # the answer first; the files below only draw and export it
         if config.output.figures or config.output.report:
-            report.write_all(run_dir, scenario=scenario, summary=summary, config=config)
+            report.write_all(
+                run_dir, scenario=scenario, summary=summary, config=config, workers=workers
+            )
         export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
@@ -315,6 +330,9 @@ def run_experiment(
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
         raise RunInterrupted(run_dir, int(saved["state"]["generation"])) from None
+    finally:
+        if workers is not None:
+            workers.close()
     return summary
 
 

@@ -41,6 +41,28 @@ def test_write_all_writes_the_formats_asked_for_and_the_report_names_them(run, t
     assert "fig_skyplot.png" in (run.dir / "report.html").read_text(encoding="utf-8")
 
 
+def test_figures_drawn_by_worker_processes_from_the_run_folder(run, tmp_path):
+    from hapsplan.report.workers import FigureWorkers
+
+    for name in ("config.toml", "history.csv", "summary.json"):
+        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    with FigureWorkers(tmp_path, 2) as workers:
+        written = report.write_all(
+            tmp_path,
+            scenario=run.scenario,
+            summary=run.summary,
+            config=run.scenario_config,
+            workers=workers,
+        )
+    assert [p.name for p in written] == [p.name for p in run.written]  # same files, same order
+    for path in written:
+        assert path.parent == tmp_path and path.stat().st_size > 0
+        if path.suffix == ".png":
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert page.count("data:image/png;base64,") == len(report.FIGURES)
+
+
 def test_history_roundtrip(run):
     h = run.history
     assert list(h.generation) == [0, 1, 2, 3]

@@ -64,6 +64,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from hapsplan.config import RunConfig
+    from hapsplan.report.workers import FigureWorkers
     from hapsplan.scenario import Scenario
 
 __all__ = [
@@ -75,6 +76,9 @@ __all__ = [
     "read_history",
     "SKY_GRID",
     "build_figures",
+    "build_figure",
+    "figure_stems",
+    "SCENARIO_FREE_FIGURES",
     "figure_captions",
     "sky_mask",
     "fig_receivers_map",
@@ -115,6 +119,89 @@ def _roi_of(config: RunConfig | None) -> Any:
     return np.asarray(WALL_STREET_ROI_LLA, dtype=float)
 
 
+def figure_stems(
+    summary: Mapping[str, Any],
+    history: History | None,
+    simulation: Mapping[str, Any] | None = None,
+) -> list[str]:
+    """The file stems of a run's figures, in report order (see :data:`FIGURES`).
+
+    The two per-generation figures need ``history``, ``fig_crlb_over_time`` several epochs
+    (``summary["by_epoch"]``) and ``fig_achieved_by_count`` a ``simulate.json``.
+    """
+    stems = ["fig_receivers_map"]
+    if history is not None:
+        stems += ["fig_count_over_generations", "fig_crlb_by_count_over_generations"]
+    stems += ["fig_crlb_by_count_final", "fig_crlb_maps", "fig_skyplot", "fig_haps_plan"]
+    if summary.get("by_epoch"):
+        stems.append("fig_crlb_over_time")
+    if simulation and simulation.get("results"):
+        stems.append("fig_achieved_by_count")
+    return stems
+
+
+def build_figure(
+    stem: str,
+    scenario: Scenario | None,
+    summary: Mapping[str, Any],
+    history: History | None,
+    *,
+    roi_lla: ArrayLike | None = None,
+    simulation: Mapping[str, Any] | None = None,
+) -> Figure:
+    """One figure of a run, by file stem (one of :func:`figure_stems`).
+
+    Parameters are those of :func:`build_figures`; ``scenario`` may be ``None`` for the
+    figures drawn from the summary and history alone (the per-generation and per-count ones).
+    """
+    best = summary.get("best", {})
+    threshold = summary_float(summary.get("threshold_m"))
+    haps = haps_lla_array(best.get("haps"))
+    label = f"With {haps.shape[0]} HAPS"
+    if stem == "fig_count_over_generations":
+        return fig_count_over_generations(history)
+    if stem == "fig_crlb_by_count_over_generations":
+        return fig_crlb_by_count_over_generations(history, threshold)
+    if stem == "fig_crlb_by_count_final":
+        return fig_crlb_by_count_final(
+            _final_lowest_by_count(summary, history),
+            summary.get("satellite_only_mean_crlb_m"),
+            threshold,
+            chosen_count=best.get("count"),
+        )
+    if stem == "fig_crlb_over_time":
+        return fig_crlb_over_time(summary["by_epoch"], threshold, chosen_label=label)
+    if stem == "fig_achieved_by_count":
+        return fig_achieved_by_count(
+            simulation["results"], threshold, trials=simulation.get("trials")
+        )
+    if scenario is None:
+        raise ValueError(f"{stem} needs the run's scenario")
+    if stem == "fig_receivers_map":
+        return fig_receivers_map(scenario, roi_lla=roi_lla)
+    if stem == "fig_crlb_maps":
+        sat_only = scenario.satellite_only_crlb_m
+        chosen = scenario.crlb_m(haps) if haps.shape[0] else sat_only
+        return fig_crlb_maps(scenario, sat_only, chosen, chosen_label=label, roi_lla=roi_lla)
+    if stem == "fig_skyplot":
+        return fig_skyplot(scenario, haps)
+    if stem == "fig_haps_plan":
+        return fig_haps_plan(scenario, haps)
+    raise ValueError(f"unknown figure {stem!r}")
+
+
+#: Figures drawn from the summary and history alone (no scenario needed).
+SCENARIO_FREE_FIGURES = frozenset(
+    {
+        "fig_count_over_generations",
+        "fig_crlb_by_count_over_generations",
+        "fig_crlb_by_count_final",
+        "fig_crlb_over_time",
+        "fig_achieved_by_count",
+    }
+)
+
+
 def build_figures(
     scenario: Scenario,
     summary: Mapping[str, Any],
@@ -142,38 +229,10 @@ def build_figures(
     -------
     dict of str to Figure
     """
-    best = summary.get("best", {})
-    haps = haps_lla_array(best.get("haps"))
-    threshold = summary_float(summary.get("threshold_m"))
-    sat_only = scenario.satellite_only_crlb_m
-    chosen = scenario.crlb_m(haps) if haps.shape[0] else sat_only
-    label = f"With {haps.shape[0]} HAPS"
-    figs: dict[str, Figure] = {"fig_receivers_map": fig_receivers_map(scenario, roi_lla=roi_lla)}
-    if history is not None:
-        figs["fig_count_over_generations"] = fig_count_over_generations(history)
-        figs["fig_crlb_by_count_over_generations"] = fig_crlb_by_count_over_generations(
-            history, threshold
-        )
-    figs["fig_crlb_by_count_final"] = fig_crlb_by_count_final(
-        _final_lowest_by_count(summary, history),
-        summary.get("satellite_only_mean_crlb_m"),
-        threshold,
-        chosen_count=best.get("count"),
-    )
-    figs["fig_crlb_maps"] = fig_crlb_maps(
-        scenario, sat_only, chosen, chosen_label=label, roi_lla=roi_lla
-    )
-    figs["fig_skyplot"] = fig_skyplot(scenario, haps)
-    figs["fig_haps_plan"] = fig_haps_plan(scenario, haps)
-    if summary.get("by_epoch"):
-        figs["fig_crlb_over_time"] = fig_crlb_over_time(
-            summary["by_epoch"], threshold, chosen_label=label
-        )
-    if simulation and simulation.get("results"):
-        figs["fig_achieved_by_count"] = fig_achieved_by_count(
-            simulation["results"], threshold, trials=simulation.get("trials")
-        )
-    return figs
+    return {
+        stem: build_figure(stem, scenario, summary, history, roi_lla=roi_lla, simulation=simulation)
+        for stem in figure_stems(summary, history, simulation)
+    }
 
 
 def figure_captions(scenario: Scenario, summary: Mapping[str, Any]) -> dict[str, str]:
@@ -241,6 +300,7 @@ def write_all(
     scenario: Scenario,
     summary: Mapping[str, Any],
     config: RunConfig | None = None,
+    workers: FigureWorkers | None = None,
 ) -> list[Path]:
     """Write every figure (``[output] formats``: PNG 200 dpi, PDF), the report and 3D view.
 
@@ -259,6 +319,10 @@ def write_all(
     config : RunConfig, optional
         The run configuration (ROI, output switches and figure formats); default: all
         outputs, PNG figures, the Wall Street ROI.
+    workers : FigureWorkers, optional
+        Worker processes for this run folder (:func:`hapsplan.report.workers.
+        start_figure_workers`): each figure is drawn by one of them from the folder's
+        files while this process writes the 3D view; default: every figure drawn here.
 
     Returns
     -------
@@ -277,17 +341,35 @@ def write_all(
     simulation = rundir.read_summary(simulate_path) if simulate_path.is_file() else None
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
-    figures = build_figures(scenario, summary, history, roi_lla=roi, simulation=simulation)
     formats = ("png",) if config is None else tuple(config.output.formats)
-    for stem, fig in figures.items():
-        if want_figures:
-            paths, png = write_figure(fig, run_dir / stem, formats)
-            written += paths
-        else:
-            png = render_figure(fig, "png")
-        pngs[stem] = png
+    if workers is not None:
+        # the workers read the run folder: summary.json and history.csv are written by now
+        stems = figure_stems(summary, history, simulation)
+        futures = workers.render(stems, formats, bool(want_figures))
+        view3d = (
+            write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
+            if want_report
+            else None
+        )
+        for stem in stems:
+            paths, pngs[stem] = futures[stem].result()
+            written += [Path(p) for p in paths]
+    else:
+        figures = build_figures(scenario, summary, history, roi_lla=roi, simulation=simulation)
+        for stem, fig in figures.items():
+            if want_figures:
+                paths, png = write_figure(fig, run_dir / stem, formats)
+                written += paths
+            else:
+                png = render_figure(fig, "png")
+            pngs[stem] = png
+        view3d = (
+            write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
+            if want_report
+            else None
+        )
     if want_report:
-        written.append(write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi))
+        written.append(view3d)
         written.append(
             write_report_html(
                 run_dir / rundir.REPORT,

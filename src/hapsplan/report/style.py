@@ -68,7 +68,9 @@ CRLB_CMAP = "viridis"
 
 _RC = {
     "font.family": "serif",
-    "font.serif": ["STIXGeneral", "DejaVu Serif", "Times New Roman", "Times"],
+    # a fixed list of the two serif families matplotlib ships (STIX for the text, DejaVu
+    # for any glyph it lacks): resolved the same everywhere, with no system-font lookups
+    "font.serif": ["STIXGeneral", "DejaVu Serif"],
     "mathtext.fontset": "stix",
     "font.size": 8.0,
     "axes.titlesize": 8.0,
@@ -148,12 +150,16 @@ def render_figure(fig: Figure, fmt: str) -> bytes:
     bytes
     """
     buf = io.BytesIO()
+    extra = {}
     if fmt == "png":
         metadata = {"Software": f"hapsplan {__version__} (matplotlib)"}
+        # zlib level 1: a fraction of the encoding time of the default 6, and files about
+        # as large for these flat-colour figures
+        extra["pil_kwargs"] = {"compress_level": 1}
     else:
         metadata = {"Creator": f"hapsplan {__version__} (matplotlib)", "CreationDate": None}
     with figure_style():
-        fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=metadata)
+        fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=metadata, **extra)
     return buf.getvalue()
 
 
