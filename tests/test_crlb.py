@@ -71,3 +71,62 @@ def test_sums_add_like_link_sets():
     psi = rng.uniform(0.002, 0.02, 10)
     total = fisher_sums(u[:6], psi[:6]) + fisher_sums(u[6:], psi[6:])
     assert crlb_3d_from_sums(total, 10) == pytest.approx(crlb_3d_m(u, psi), rel=1e-12)
+
+
+def test_fisher_matrix_of_one_link_by_hand():
+    # h = [-u, 1] with u = (0, 0.6, 0.8) and psi = 2: I = psi h^T h
+    i = fisher_matrix(np.array([[0.0, 0.6, 0.8]]), np.array([2.0]))
+    h = np.array([0.0, -0.6, -0.8, 1.0])
+    np.testing.assert_allclose(i, 2.0 * np.outer(h, h), rtol=0, atol=1e-15)
+    assert i[1, 3] == pytest.approx(-1.2) and i[2, 3] == pytest.approx(-1.6)
+
+
+def _schur_ratio(u, psi):
+    """det S / (tr S / 3)^3 of the position block's Schur complement, with numpy."""
+    i = fisher_matrix(u, psi)
+    s = i[:3, :3] - np.outer(i[:3, 3], i[3, :3]) / i[3, 3]
+    return np.linalg.det(s) / (np.trace(s) / 3.0) ** 3
+
+
+@pytest.mark.parametrize("psi", [1e-4, 1.0, 1e3])
+def test_near_singular_geometry_follows_the_relative_determinant_rule(psi):
+    """Five sources on one cone about the zenith except one lifted by epsilon: the geometry
+    is singular at epsilon = 0 and ``det S / (tr S / 3)^3`` grows like epsilon^2. The bound
+    is finite exactly when that ratio exceeds SINGULAR_RELATIVE_DET (1e-12), whatever the
+    weight's scale; just above the rule the closed form agrees with a numpy inverse."""
+    from hapsplan.crlb import SINGULAR_RELATIVE_DET
+
+    def geometry(eps):
+        return unit([0.0, 72.0, 144.0, 216.0, 288.0], [30.0, 30.0, 30.0, 30.0, 30.0 + eps])
+
+    w = np.full(5, psi)
+    # find the epsilon where the ratio is 1e-12 (ratio ~ eps^2), then step either side
+    eps0 = 1e-3
+    eps_at = eps0 * np.sqrt(SINGULAR_RELATIVE_DET / _schur_ratio(geometry(eps0), w))
+    for factor, finite in ((1.25, True), (0.8, False)):  # ratio 1.56e-12 and 0.64e-12
+        u = geometry(factor * eps_at)
+        ratio = _schur_ratio(u, w)
+        assert (ratio > SINGULAR_RELATIVE_DET) == finite
+        got = crlb_3d_m(u, w)
+        if finite:
+            ref = np.sqrt(np.trace(np.linalg.inv(fisher_matrix(u, w))[:3, :3]))
+            assert got == pytest.approx(ref, rel=1e-3)
+        else:
+            assert got == np.inf
+
+
+def test_unobservable_sums_raise_no_floating_point_warnings():
+    import warnings
+
+    u = unit([0.0, 90.0, 180.0, 270.0, 0.0], [20.0, 20.0, 20.0, 20.0, 90.0])
+    sums = np.stack(
+        [
+            fisher_sums(u, np.zeros(5)),  # no information: c = 0, 0/0 everywhere
+            fisher_sums(u[:3], np.ones(3)),  # three links: det S = 0
+            fisher_sums(u, np.full(5, 0.01)),
+        ]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = crlb_3d_from_sums(sums, np.array([0, 3, 5]))
+    assert out[0] == np.inf and out[1] == np.inf and np.isfinite(out[2])
