@@ -313,3 +313,28 @@ def test_projection_matches_constrained_minimiser(center):
                 checked += 1
                 assert d_proj <= np.linalg.norm(x - q) + 1e-4
     assert checked >= len(q_all)
+
+
+def test_inputs_are_stored_as_floats_and_refusals_are_exact_sentences():
+    region = HapsRegion([[40, -74, 0]], alt_min_m=18_000, alt_max_m=22_000, min_elevation_deg=10)
+    assert region.center_lla.shape == (3,) and region.center_lla.dtype == np.float64
+    for value in (region.alt_min_m, region.alt_max_m, region.min_elevation_deg):
+        assert type(value) is float
+    assert region == HapsRegion(np.array([40.0, -74.0, 0.0]))
+    # equal regions hash alike, different ones (almost surely) not
+    others = [HapsRegion([40.0, -74.0, 0.0], alt_max_m=h) for h in (21_000.0, 23_000.0)]
+    assert len({hash(region), *map(hash, others)}) == 3
+    cases = [
+        (([40.0, -74.0],), "center_lla must be three finite numbers (deg, deg, m)"),
+        (([40.0, np.nan, 0.0],), "center_lla must be three finite numbers (deg, deg, m)"),
+    ]
+    for lat in (-90.0, 90.0, -90.5, 90.5):
+        cases.append(
+            (([lat, 0.0, 0.0],), "center latitude must lie strictly between -90 and 90 deg")
+        )
+    for args, message in cases:
+        with pytest.raises(ValueError) as info:
+            HapsRegion(*args)
+        assert str(info.value) == message
+    HapsRegion([89.99, 0.0, 0.0])  # just inside both poles
+    HapsRegion([-89.99, 0.0, 0.0])
