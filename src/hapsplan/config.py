@@ -425,7 +425,7 @@ class OptimizerConfig(_Section):
     eta_crossover: float = Field(20.0, gt=0.0, description="SBX distribution index eta_c.")
     eta_mutation: float = Field(20.0, gt=0.0, description="PM distribution index eta_m.")
     threshold_m: float = Field(
-        20.0, gt=0.0, description="Threshold tau [m] on the metric (the CRLB by default)."
+        20.0, gt=0.0, description="Threshold tau on the metric (the CRLB by default) [m]."
     )
     metric: Literal["crlb", "wls"] = Field(
         "crlb",
@@ -492,6 +492,16 @@ class RunConfig(_Section):
     optimizer: OptimizerConfig = OptimizerConfig()
     output: OutputConfig = OutputConfig()
 
+    @model_validator(mode="after")
+    def _haps_time(self):
+        ref = self.haps.time_reference
+        if self.orbits.clock_per_system and ref != "own" and ref.upper() not in self.orbits.systems:
+            raise ValueError(
+                f"haps.time_reference '{ref}' is not one of the systems in use "
+                f"{self.orbits.systems}; name one of them (lower case) or 'own'"
+            )
+        return self
+
 
 # --------------------------------------------------------------------------- errors
 def _model_at(loc: tuple) -> type[BaseModel] | None:
@@ -510,16 +520,6 @@ def _model_at(loc: tuple) -> type[BaseModel] | None:
 
 
 def _sentence(err: dict, where: str) -> str:
-    @model_validator(mode="after")
-    def _haps_time(self):
-        ref = self.haps.time_reference
-        if self.orbits.clock_per_system and ref != "own" and ref.upper() not in self.orbits.systems:
-            raise ValueError(
-                f"haps.time_reference '{ref}' is not one of the systems in use "
-                f"{self.orbits.systems}; name one of them (lower case) or 'own'"
-            )
-        return self
-
     loc = tuple(p for p in err["loc"] if isinstance(p, str))
     key = ".".join(str(p) for p in err["loc"])
     if err["type"] == "extra_forbidden":
