@@ -49,18 +49,35 @@ print(time.perf_counter() - t0, os.waitstatus_to_exitcode(status), usage.ru_maxr
 """
 
 
-def one_run(figures: bool, seed: int = 1) -> dict:
-    """Run ``hapsplan run`` once in a subprocess; wall time, split and peak memory."""
+# ``hapsplan run`` with the figures drawn by worker processes whatever the CPU count (the
+# default draws them in the run's own process below report.workers.MIN_CPUS CPUs).
+_WITH_WORKERS = (
+    "import sys, hapsplan.report.workers as w; w.MIN_CPUS = 2; from hapsplan.cli import main; "
+    "raise SystemExit(main(sys.argv[1:]))"
+)
+
+
+def one_run(
+    figures: bool, seed: int = 1, env: dict | None = None, workers: bool = False, pdf: bool = False
+) -> dict:
+    """Run ``hapsplan run`` once in a subprocess; wall time, split and peak memory.
+
+    ``env``: the environment (an earlier version through ``PYTHONPATH``, see
+    :func:`bench_plain_pymoo.before_env`); ``workers``: figures drawn by worker processes;
+    ``pdf``: ``[output] formats = ["png", "pdf"]``.
+    """
     with tempfile.TemporaryDirectory(prefix="hapsplan-bench-") as tmp:
         out = Path(tmp) / "run"
-        cmd = [sys.executable, "-m", "hapsplan", "run", "--seed", str(seed), "--out", str(out)]
+        entry = ["-c", _WITH_WORKERS] if workers else ["-m", "hapsplan"]
+        cmd = [sys.executable, *entry, "run", "--seed", str(seed), "--out", str(out)]
         cmd.append("--quiet")
-        if not figures:
-            cfg = Path(tmp) / "nofig.toml"
-            cfg.write_text(NO_FIGURES, encoding="utf-8")
+        if not figures or pdf:
+            cfg = Path(tmp) / "output.toml"
+            text = NO_FIGURES if not figures else '[output]\nformats = ["png", "pdf"]\n'
+            cfg.write_text(text, encoding="utf-8")
             cmd += ["--config", str(cfg)]
         proc = subprocess.run(
-            [sys.executable, "-c", _LAUNCHER, *cmd[1:]], capture_output=True, text=True
+            [sys.executable, "-c", _LAUNCHER, *cmd[1:]], capture_output=True, text=True, env=env
         )
         wall_s, code, maxrss_kb = proc.stdout.strip().splitlines()[-1].split()
         if int(code) != 0:
@@ -71,8 +88,12 @@ def one_run(figures: bool, seed: int = 1) -> dict:
     scen = float(timing.get("scenario", 0.0))
     opt = float(timing.get("optimisation", 0.0))
     outs = float(timing.get("outputs", 0.0))
+    label = "off"
+    if figures:
+        label = "on" + (", PNG + PDF" if pdf else "") + (", 2 worker processes" if workers else "")
     row = {
-        "figures": "on" if figures else "off",
+        "version": "before" if env else "now",
+        "figures": label,
         "wall_s": wall,
         "startup_s": wall - scen - opt - outs,
         "scenario_s": scen,
@@ -82,6 +103,8 @@ def one_run(figures: bool, seed: int = 1) -> dict:
         if key in timing:
             row[f"  {key}_s"] = float(timing[key])
     row["outputs_s"] = outs
+    row["checkpoints_share"] = float(timing.get("checkpoints", float("nan"))) / opt
+    row["outputs_over_optimisation"] = outs / opt
     row["peak_rss_MB"] = int(maxrss_kb) / 1024.0  # kB on Linux
     row["best_mean_crlb_m"] = summary["best"]["mean_crlb_m"]
     return row
@@ -156,12 +179,43 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
     }
 
 
+def startup_time(env: dict | None = None, repeat: int = 5) -> float:
+    """Interpreter, ``import hapsplan.cli`` and a configuration file read: best of N [s]."""
+    with tempfile.TemporaryDirectory(prefix="hapsplan-bench-") as tmp:
+        cfg = Path(tmp) / "c.toml"
+        cfg.write_text(NO_FIGURES, encoding="utf-8")
+        code = "import hapsplan.cli; from hapsplan.config import load_config; "
+        code += f"load_config({str(cfg)!r})"
+        best = float("inf")
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True, env=env)
+            best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
+    from bench_plain_pymoo import before_env
+
     repeat = 1 if quick else 3
-    rows = []
-    for figures in (False, True):
-        runs = [one_run(figures) for _ in range(repeat)]
-        rows.append(min(runs, key=lambda r: r["wall_s"]))
+    before = before_env()
+    variants = [
+        (False, None, False, False),
+        (True, None, False, False),
+        (True, None, True, False),
+        (True, None, False, True),
+    ]
+    if before:
+        variants += [(False, before, False, False), (True, before, False, False)]
+    best: dict[int, dict] = {}
+    for _ in range(repeat):  # alternating: every variant once per round, best of the rounds
+        for k, (figures, env, workers, pdf) in enumerate(variants):
+            r = one_run(figures, env=env, workers=workers, pdf=pdf)
+            if k not in best or r["wall_s"] < best[k]["wall_s"]:
+                best[k] = r
+    rows = [best[k] for k in range(len(variants))]
+    for r, (_, env, _, _) in zip(rows, variants, strict=True):
+        r["startup_cli_s"] = startup_time(env)
     profiles = [
         min(
             (in_process_profile(threads=t) for _ in range(repeat)),

@@ -7,6 +7,8 @@
 * N_max (8 -> 32) and population (50 -> 500) on the default scenario: time per generation of
   the optimiser (objective included, split into objective and bookkeeping), over a few
   generations after the initial population.
+* whole runs (``hapsplan run``, figures off, population 50, 10 generations) with 100, 1,000
+  and 10,000 receivers: wall time, optimisation per generation, outputs, peak memory.
 
 Each figure is a best-of-N wall time. The growth exponent of each series is the least-squares
 slope of log(time) against log(size). Results: ``results/scaling.csv`` and a log-log plot
@@ -138,6 +140,52 @@ def optimiser_series(scenario, what: str, sizes, generations: int, repeat: int) 
     return rows
 
 
+def receivers_run_series(sizes, generations: int) -> list[dict]:
+    """``hapsplan run`` (figures off, population 50) as a fresh process per receiver count:
+    wall time, its split and peak memory (as in ``bench_full_run``)."""
+    import json
+    import subprocess
+    import tempfile
+
+    from bench_full_run import _LAUNCHER
+
+    rows = []
+    for n in sizes:
+        with tempfile.TemporaryDirectory(prefix="hapsplan-bench-") as tmp:
+            cfg = Path(tmp) / "scale.toml"
+            cfg.write_text(
+                "[output]\nfigures = false\nreport = false\n"
+                f"[receivers]\ncount = {n}\n[optimizer]\ngenerations = {generations}\n",
+                encoding="utf-8",
+            )
+            out = Path(tmp) / "run"
+            cmd = ["-m", "hapsplan", "run", "--seed", "1", "--quiet", "--out", str(out)]
+            proc = subprocess.run(
+                [sys.executable, "-c", _LAUNCHER, *cmd, "--config", str(cfg)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            wall, code, maxrss_kb = proc.stdout.strip().splitlines()[-1].split()
+            if int(code) != 0:
+                raise RuntimeError(f"hapsplan run failed: {proc.stderr[-2000:]}")
+            timing = json.loads((out / "summary.json").read_text(encoding="utf-8"))["timing_s"]
+        rows.append(
+            {
+                "series": "run: receivers",
+                "size": n,
+                "generations": generations,
+                "wall_s": float(wall),
+                "scenario_s": timing["scenario"],
+                "optimisation_s": timing["optimisation"],
+                "per_generation_s": timing["optimisation"] / generations,
+                "outputs_s": timing["outputs"],
+                "peak_rss_MB": int(maxrss_kb) / 1024.0,
+            }
+        )
+    return rows
+
+
 def slopes(rows: list[dict]) -> list[dict]:
     """Growth exponent of every timed column of every series."""
     out = []
@@ -214,18 +262,24 @@ def run(quick: bool = False) -> list[dict]:
 
 def main(quick: bool = False) -> tuple[list[dict], list[dict]]:
     rows = run(quick)
-    exps = slopes(rows)
+    # whole runs up to 10,000 receivers (population 50, a tenth of the generations: the time
+    # per generation is what grows; memory does not grow with the generations)
+    run_rows = receivers_run_series((100, 1000) if quick else (100, 1000, 10_000), 10)
+    exps = slopes(rows + run_rows)
     print("\n## Scaling (best-of-N wall times)\n")
     for series in dict.fromkeys(r["series"] for r in rows):
         print(table([r for r in rows if r["series"] == series]))
         print()
     print("Growth exponents (log-log slope):\n")
     print(table(exps))
+    print("\nWhole runs (figures off, population 50, 10 generations):\n")
+    print(table(run_rows))
     write_csv("scaling", rows)
+    write_csv("scaling_run", run_rows)
     write_csv("scaling_exponents", exps)
     plot(rows, RESULTS_DIR / "scaling.png")
     print(f"\nplot: {RESULTS_DIR / 'scaling.png'}")
-    return rows, exps
+    return rows + run_rows, exps
 
 
 if __name__ == "__main__":

@@ -6,10 +6,10 @@ Usage::
     python benchmarks/run_all.py --quick    # fewer repetitions and sizes (about 1 minute)
     python benchmarks/run_all.py --only los,crlb
 
-Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``scaling``, ``positioning``,
-``footprint_load``, ``mitsuba_load`` (see each ``bench_*.py``). Every benchmark prints its
-table; the headline figures are collected in ``results/summary.md`` (the table the main
-README quotes), next to one CSV per benchmark and ``results/scaling.png``.
+Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``plain_pymoo``, ``scaling``,
+``positioning``, ``footprint_load``, ``mitsuba_load`` (see each ``bench_*.py``). Every
+benchmark prints its table; the headline figures are collected in ``results/summary.md`` (the
+table the main README quotes), next to one CSV per benchmark and ``results/scaling.png``.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import bench_full_run  # noqa: E402
 import bench_los  # noqa: E402
 import bench_mitsuba_load  # noqa: E402
 import bench_optimizer  # noqa: E402
+import bench_plain_pymoo  # noqa: E402
 import bench_positioning  # noqa: E402
 import bench_scaling  # noqa: E402
 from _util import RESULTS_DIR, fmt, machine, table  # noqa: E402
@@ -36,6 +37,7 @@ BENCHMARKS = (
     "crlb",
     "optimizer",
     "full_run",
+    "plain_pymoo",
     "scaling",
     "positioning",
     "footprint_load",
@@ -107,34 +109,65 @@ def summary_rows(results: dict) -> list[dict]:
                 "goal": "about 1 s, > 1",
             }
         )
+    for r in results.get("plain_pymoo", []):
+        rows.append(
+            {
+                "benchmark": f"hapsplan run, figures off ({r['version']}), against a plain "
+                "pymoo NSGA-II + embreex + numpy.linalg.inv script",
+                "hapsplan": f"{r['hapsplan_s']:.2f} s ({r['hapsplan_best']})",
+                "baseline": f"{r['plain_pymoo_s']:.2f} s ({r['plain_best']})",
+                "ratio": fmt(r["ratio"]),
+                "goal": "<= 0.5",
+            }
+        )
     full = results.get("full_run")
     if full:
         runs, profiles = full
         profile = profiles[0]
+        parts = ("startup_s", "scenario_s", "optimisation_s", "  checkpoints_s", "outputs_s")
         for r in runs:
-            split = ", ".join(
-                f"{k.strip().removesuffix('_s')} {v:.2f}"
-                for k, v in r.items()
-                if k.endswith("_s") and k not in ("wall_s", "imports_only_s")
-            )
+            split = ", ".join(f"{k.strip().removesuffix('_s')} {r[k]:.2f}" for k in parts if k in r)
+            which = f"figures {r['figures']} ({r.get('version', 'now')})"
             rows.append(
                 {
-                    "benchmark": f"hapsplan run, figures {r['figures']}",
-                    "hapsplan": f"{r['wall_s']:.2f} s ({split})",
-                    "baseline": "",
-                    "ratio": "",
-                    "goal": "< 5 s" if r["figures"] == "off" else "",
-                }
-            )
-            rows.append(
-                {
-                    "benchmark": f"peak memory, figures {r['figures']}",
-                    "hapsplan": f"{r['peak_rss_MB']:.0f} MB",
+                    "benchmark": f"hapsplan run, {which}",
+                    "hapsplan": f"{r['wall_s']:.2f} s ({split}); {r['peak_rss_MB']:.0f} MB",
                     "baseline": "",
                     "ratio": "",
                     "goal": "< 500 MB",
                 }
             )
+            if "checkpoints_share" in r:
+                rows.append(
+                    {
+                        "benchmark": f"checkpoints / optimisation, {which}",
+                        "hapsplan": f"{r['  checkpoints_s']:.3f} s / {r['optimisation_s']:.2f} s",
+                        "baseline": "",
+                        "ratio": fmt(r["checkpoints_share"]),
+                        "goal": "<= 0.05",
+                    }
+                )
+            if r["figures"] != "off":
+                rows.append(
+                    {
+                        "benchmark": f"outputs / optimisation, {which}",
+                        "hapsplan": f"{r['outputs_s']:.2f} s / {r['optimisation_s']:.2f} s",
+                        "baseline": "",
+                        "ratio": fmt(r["outputs_over_optimisation"]),
+                        "goal": "<= 1",
+                    }
+                )
+            if r["figures"] == "off" and "startup_cli_s" in r:
+                rows.append(
+                    {
+                        "benchmark": f"start-up: python, import hapsplan.cli, read a "
+                        f"configuration ({r.get('version', 'now')})",
+                        "hapsplan": f"{r['startup_cli_s']:.2f} s",
+                        "baseline": "",
+                        "ratio": "",
+                        "goal": "<= 0.3 s",
+                    }
+                )
         rows.append(
             {
                 "benchmark": "optimisation alone, 1 thread (in-process, no files)",
@@ -146,7 +179,7 @@ def summary_rows(results: dict) -> list[dict]:
                 ),
                 "baseline": f"{profile['Mrays_s_in_run']:.1f} Mrays/s in the run",
                 "ratio": "",
-                "goal": "ray casting largest",
+                "goal": "",
             }
         )
         for p in profiles[1:]:
@@ -161,7 +194,19 @@ def summary_rows(results: dict) -> list[dict]:
             )
     scaling = results.get("scaling")
     if scaling:
-        _, exps = scaling
+        scaled, exps = scaling
+        for r in (r for r in scaled if r["series"] == "run: receivers"):
+            rows.append(
+                {
+                    "benchmark": f"scale: hapsplan run, {r['size']:,} receivers, 50 x "
+                    f"{r['generations']}, figures off",
+                    "hapsplan": f"{r['wall_s']:.1f} s: optimisation {r['per_generation_s']:.3f} "
+                    f"s/generation, outputs {r['outputs_s']:.1f} s; {r['peak_rss_MB']:.0f} MB",
+                    "baseline": f"x 100 generations: {r['per_generation_s'] * 100:.0f} s",
+                    "ratio": "",
+                    "goal": "linear; < 2 GB",
+                }
+            )
         for e in exps:
             rows.append(
                 {
@@ -189,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         "crlb": bench_crlb,
         "optimizer": bench_optimizer,
         "full_run": bench_full_run,
+        "plain_pymoo": bench_plain_pymoo,
         "scaling": bench_scaling,
         "positioning": bench_positioning,
         "footprint_load": bench_footprint_load,
