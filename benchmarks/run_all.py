@@ -7,9 +7,10 @@ Usage::
     python benchmarks/run_all.py --only los,crlb
 
 Benchmarks: ``los``, ``crlb``, ``optimizer``, ``full_run``, ``plain_pymoo``, ``scaling``,
-``positioning``, ``footprint_load``, ``mitsuba_load`` (see each ``bench_*.py``). Every
-benchmark prints its table; the headline figures are collected in ``results/summary.md`` (the
-table the main README quotes), next to one CSV per benchmark and ``results/scaling.png``.
+``positioning``, ``footprint_load``, ``mitsuba_load``, ``mesh_city`` (see each
+``bench_*.py``). Every benchmark prints its table; the headline figures are collected in
+``results/summary.md`` (the table the main README quotes), next to one CSV per benchmark and
+``results/scaling.png``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import bench_crlb  # noqa: E402
 import bench_footprint_load  # noqa: E402
 import bench_full_run  # noqa: E402
 import bench_los  # noqa: E402
+import bench_mesh_city  # noqa: E402
 import bench_mitsuba_load  # noqa: E402
 import bench_optimizer  # noqa: E402
 import bench_plain_pymoo  # noqa: E402
@@ -42,6 +44,7 @@ BENCHMARKS = (
     "positioning",
     "footprint_load",
     "mitsuba_load",
+    "mesh_city",
 )
 
 
@@ -118,6 +121,16 @@ def summary_rows(results: dict) -> list[dict]:
                 "baseline": f"{r['plain_pymoo_s']:.2f} s ({r['plain_best']})",
                 "ratio": fmt(r["ratio"]),
                 "goal": "<= 0.5",
+            }
+        )
+    for r in results.get("mesh_city", []):
+        rows.append(
+            {
+                "benchmark": f"mesh city (generated Mitsuba scene): {r['measure']}",
+                "hapsplan": r["mesh_scene"],
+                "baseline": f"footprint city {r['footprint_city']}",
+                "ratio": fmt(r["ratio"]),
+                "goal": r["goal"],
             }
         )
     full = results.get("full_run")
@@ -239,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         "positioning": bench_positioning,
         "footprint_load": bench_footprint_load,
         "mitsuba_load": bench_mitsuba_load,
+        "mesh_city": bench_mesh_city,
     }
     t0 = time.perf_counter()
     results = {name: modules[name].main(args.quick) for name in chosen}
