@@ -158,3 +158,10 @@ def test_the_mask_uses_each_receivers_own_up_kilometres_from_the_origin(kind):
         haps_enu = scenario.haps_lla_to_region_enu(geodesy.ecef_to_lla(src_ecef))
         visible = scenario.haps_links(haps_enu[None])["visible"][0]
     np.testing.assert_array_equal(visible, expected)
+
+
+def test_sources_closer_than_a_metre_use_their_true_direction():
+    rx = np.array([[WGS84_A_M, 0.0, 0.0]])  # up is ECEF x
+    src = rx + np.array([[0.5, 0.0, 0.0], [0.3 * np.sin(np.radians(5.0)), 0.3, 0.0]])
+    np.testing.assert_array_equal(geodesy.elevation_mask(rx, src, 10.0), [[True, False]])
+    np.testing.assert_array_equal(geodesy.elevation_mask(rx, src, 4.0), [[True, True]])
