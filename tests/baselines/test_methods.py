@@ -26,6 +26,9 @@ def test_registry_lists_every_method_with_the_common_interface() -> None:
         "pymoo_nsga2": B.pymoo_nsga2,
         "random_search": B.random_search,
         "greedy_add_one": B.greedy_add_one,
+        "pso": B.pso,
+        "de": B.differential_evolution,
+        "cma_es": B.cma_es,
     }
     for key, method in BUDGETED.items():
         assert key in B.DISPLAY_NAMES
@@ -155,6 +158,11 @@ def test_each_baseline_gets_close_to_the_known_optimum(region, target) -> None:
         "pymoo_nsga2": (0.01, 0.05, True),
         "random_search": (0.10, None, False),
         "greedy_add_one": (0.10, 0.15, True),
+        # one run per count on 250 evaluations each (docs/algorithm.md Sec. 8.2); DE/rand/1
+        # converges slowly in 12 generations (9 % above the 2-HAPS optimum with seed 1)
+        "pso": (0.01, 0.05, True),
+        "de": (0.01, 0.15, True),
+        "cma_es": (0.01, 0.05, True),
     }
     for method, (gap1, gap2, exact_count) in bounds.items():
         obj = Bump(region, target)

@@ -24,17 +24,23 @@ One module per method (``docs/algorithm.md`` Sec. 8), each implementing
   positions uniform in ``S``;
 * :func:`greedy_add_one` (:mod:`~hapsplan.baselines.greedy`): sequential placement on a coarse
   (azimuth, elevation, altitude) grid (:mod:`~hapsplan.baselines.grid`);
+* :func:`pso` (:mod:`~hapsplan.baselines.pso`), :func:`differential_evolution`
+  (:mod:`~hapsplan.baselines.de`) and :func:`cma_es` (:mod:`~hapsplan.baselines.cmaes`):
+  pymoo's particle swarm and differential evolution and the ``cma`` package's CMA-ES, one
+  run per HAPS count on a share of the budget (:mod:`~hapsplan.baselines.per_count`);
 * :func:`exhaustive_single` (:mod:`~hapsplan.baselines.exhaustive`): the single-HAPS reference
   optimum from a fine grid over the cone, refined locally (outside any budget).
 
 :func:`compare` (:mod:`~hapsplan.baselines.comparison`) runs them over several seeds with
 equal budgets and returns a :class:`ComparisonTable`; :func:`compare_command` does the same
 for a run configuration, writes the two CSV files and returns what it did
-(:class:`ComparisonOutcome`); ``hapsplan compare`` prints it.
+(:class:`ComparisonOutcome`); ``hapsplan compare`` prints it, with the pairwise tests of
+:mod:`~hapsplan.baselines.pairwise`.
 """
 
 from hapsplan.baselines.archive import EvaluationArchive
 from hapsplan.baselines.base import BaselineResult, BudgetedMethod, default_budget
+from hapsplan.baselines.cmaes import cma_es
 from hapsplan.baselines.comparison import (
     COMPARE_CSV,
     SUMMARY_CSV,
@@ -43,6 +49,7 @@ from hapsplan.baselines.comparison import (
     compare,
     compare_command,
 )
+from hapsplan.baselines.de import differential_evolution
 from hapsplan.baselines.exhaustive import exhaustive_single
 from hapsplan.baselines.greedy import greedy_add_one
 from hapsplan.baselines.grid import cone_grid, cone_grid_cell, cone_point_enu_m
@@ -55,7 +62,9 @@ from hapsplan.baselines.latent import (
     encode_latent,
 )
 from hapsplan.baselines.nsga2 import pymoo_nsga2
+from hapsplan.baselines.pairwise import PairwiseTest, pairwise_tests
 from hapsplan.baselines.proposed import asdnsga2
+from hapsplan.baselines.pso import pso
 from hapsplan.baselines.random_sampling import random_search
 from hapsplan.baselines.registry import BUDGETED, DISPLAY_NAMES, METHODS
 
@@ -78,6 +87,11 @@ __all__ = [
     "random_search",
     "greedy_add_one",
     "exhaustive_single",
+    "pso",
+    "differential_evolution",
+    "cma_es",
+    "PairwiseTest",
+    "pairwise_tests",
     "BUDGETED",
     "DISPLAY_NAMES",
     "METHODS",

@@ -18,6 +18,7 @@ from hapsplan._format import fixed6_or_inf
 from hapsplan.baselines.base import BaselineResult, resolve_budget
 from hapsplan.baselines.exhaustive import exhaustive_single
 from hapsplan.baselines.grid import cone_grid_cell
+from hapsplan.baselines.pairwise import PairwiseTest, elite_rank_keys, pairwise_tests
 from hapsplan.baselines.registry import BUDGETED, DISPLAY_NAMES, METHODS
 from hapsplan.optimize import OptimizerSettings
 from hapsplan.region import HapsRegion
@@ -120,6 +121,36 @@ class ComparisonTable:
             "lowest_f1_by_count": per_count,
             "count1_gap_pct": _spread(gaps) if gaps and method != "exhaustive_single" else None,
         }
+
+    def pairwise(self) -> list[PairwiseTest]:
+        """Pairwise Mann-Whitney U tests over seeds (:mod:`hapsplan.baselines.pairwise`).
+
+        One family for the elites (ranked by the lexicographic rule of eqs. (1)-(2)), then
+        one per HAPS count (the lowest ``f1`` each run found for that count), each
+        Holm-corrected over its pairs of methods.
+        """
+        runs = {m: [r for r in self.runs if r.method == m] for m in self.methods}
+        pooled = [r for m in self.methods for r in runs[m]]
+        keys = elite_rank_keys(
+            [r.best_feasible for r in pooled],
+            [r.best_count for r in pooled],
+            [r.best_f1 for r in pooled],
+        )
+        rank = {id(r): k for r, k in zip(pooled, keys, strict=True)}
+        out = pairwise_tests(
+            {m: [rank[id(r)] for r in rs] for m, rs in runs.items()},
+            "elite",
+            medians={m: float(np.median([r.best_f1 for r in rs])) for m, rs in runs.items()},
+        )
+        for n in self.counts:
+            out += pairwise_tests(
+                {
+                    m: [r.lowest_f1_by_count[n] for r in rs if n in r.lowest_f1_by_count]
+                    for m, rs in runs.items()
+                },
+                f"count_{n}",
+            )
+        return out
 
     # ------------------------------------------------------------------ CSV
     def to_csv(self, region: HapsRegion | None = None) -> str:
@@ -293,6 +324,22 @@ class ComparisonTable:
             lines.append(
                 f"{n:>5}  " + "  ".join(f"{c:<{w}}" for c, w in zip(cells, widths, strict=True))
             )
+        tests = [t for t in self.pairwise() if t.measure == "elite"]
+        if len(self.seeds) > 1 and tests:
+            lines.append("")
+            lines.append(
+                "pairwise two-sided Mann-Whitney U tests of the elites over seeds (fewest HAPS "
+                "meeting tau, then lowest f1), Holm-corrected; A12 = P(first better)"
+            )
+            for t in tests:
+                name_a = DISPLAY_NAMES.get(t.method_a, t.method_a)
+                name_b = DISPLAY_NAMES.get(t.method_b, t.method_b)
+                p_text = "-" if not np.isfinite(t.p_value) else f"{t.p_value:.4f}"
+                holm_text = "-" if not np.isfinite(t.p_holm) else f"{t.p_holm:.4f}"
+                lines.append(
+                    f"  {name_a:<16} vs {name_b:<16}  p {p_text:>6}  Holm {holm_text:>6}  "
+                    f"A12 {t.a12:.2f}"
+                )
         return "\n".join(line.rstrip() for line in lines) + "\n"
 
 
