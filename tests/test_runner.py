@@ -395,6 +395,42 @@ def test_sigint_stops_cleanly_and_resume_gives_the_uninterrupted_result(
     assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
 
 
+def test_sigint_with_figure_workers_running_is_one_line(tmp_path):
+    """Ctrl-C while figure worker processes wait for the end of the optimisation: the run
+    stops with its one line (the workers ignore SIGINT and are shut down by the run)."""
+    config = tmp_path / "figures.toml"
+    config.write_text(
+        to_commented_toml(small_config(output={"figures": True, "report": False})),
+        encoding="utf-8",
+    )
+    run_dir = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import hapsplan.report.workers as w; w.MIN_CPUS = 1\n" + SLOW_CLI]
+        + ["run", "--config", str(config), "--out", str(run_dir), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if checkpoint_generation(run_dir) >= 2:
+                break
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.02)
+    time.sleep(1.0)  # the workers are up by now
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole process group
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    saved = checkpoint_generation(run_dir)
+    assert err == (
+        f"hapsplan: interrupted after generation {saved}; continue with "
+        f"'hapsplan run --resume {run_dir}'\n"
+    )
+
+
 def test_sigkill_leaves_a_valid_checkpoint_and_resume_gives_the_same_result(
     tmp_path, reference, small_toml
 ):

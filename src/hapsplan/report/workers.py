@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
@@ -58,7 +59,12 @@ def default_figure_workers() -> int:
 
 def _warm_up(run_dir: str) -> None:
     """Worker start-up: imports, fonts resolved once (a small figure drawn and rendered),
-    then the scenario rebuilt from the run's ``config.toml``."""
+    then the scenario rebuilt from the run's ``config.toml``.
+
+    Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
+    reports the interruption in one line, as it does without workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from hapsplan.report.style import figure_style, new_figure, render_figure
 
     with figure_style():
