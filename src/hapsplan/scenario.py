@@ -620,7 +620,7 @@ class Scenario:
         # Cached geometry is built here, once, before any worker thread needs it.
         _ = self._satellite_sums, self._receiver_up_city, self._region_to_city
         _ = self.clock_groups
-        if chunk_fn is not self._crlb_chunk or self.clock_groups[2] > 1:
+        if chunk_fn != self._crlb_chunk or self.clock_groups[2] > 1:  # bound methods: ==
             _ = self._satellite_system_sums
         links_per_cand = self.n_receivers * max(n_slots, 1)
         step = max(1, _LINKS_PER_CHUNK // links_per_cand)
