@@ -240,6 +240,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="sweep folder")
     p.add_argument("--resume", action="store_true", help="skip runs that already completed")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("study", help="cities x search methods x seeds on equal budgets, on Dask")
+    p.add_argument("study_file", type=Path, metavar="STUDY.toml")
+    p.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler (default: local cluster)")
+    p.add_argument("--workers", type=int, help="local worker processes (0: in this process)")
+    p.add_argument("--out", type=Path, help="study folder")
+    p.add_argument("--resume", action="store_true", help="skip the cells already finished")
+    p.set_defaults(func=_cmd_study)
     return parser
 
 
@@ -428,6 +436,30 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"hapsplan: sweep interrupted; continue with '{again}'", file=sys.stderr)
         return 130
     return 1 if any(row["status"] == "failed" for row in rows.values()) else 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from hapsplan import study  # Dask, pymoo and matplotlib: imported when the command runs
+
+    try:
+        outcome = study.execute_study(
+            args.study_file,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            out=args.out,
+            resume=args.resume,
+        )
+    except KeyboardInterrupt:
+        again = f"hapsplan study --resume {args.study_file}" + (
+            f" --out {args.out}" if args.out else ""
+        )
+        print(f"hapsplan: study interrupted; continue with '{again}'", file=sys.stderr)
+        return 130
+    for city, fewest in outcome["fewest"].items():
+        print(f"{city}: " + ("no HAPS count" if fewest is None else f"{fewest} HAPS") + " meet tau")
+    if "study.html" in outcome["paths"]:
+        print(f"report: {outcome['paths']['study.html']}")
+    return 1 if outcome["failed"] else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
