@@ -123,8 +123,12 @@ def test_simpson_kernel_gives_scipys_floats_bit_for_bit():
         assert _simpson_odd(y, x) == float(simpson(y, x=x))
         x_uneven = np.sort(rng.uniform(-1.0, 1.0, n))
         assert _simpson_odd(y, x_uneven) == float(simpson(y, x=x_uneven))
-    with pytest.raises(ValueError, match="odd number"):
+    # integer samples and abscissae (SciPy takes them): the same floats
+    xi, yi = np.arange(0, 70, 2), np.arange(17, -18, -1) ** 2  # 35 samples each
+    assert _simpson_odd(yi, xi) == float(simpson(yi, x=xi))
+    with pytest.raises(ValueError) as info:
         _simpson_odd(np.ones(4), np.arange(4.0))
+    assert str(info.value) == "_simpson_odd needs an odd number of samples and one x per sample"
 
 
 # ------------------------------------------------- the score, sampling, the quadrature grid
