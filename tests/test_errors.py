@@ -123,6 +123,10 @@ def test_simpson_kernel_gives_scipys_floats_bit_for_bit():
         assert _simpson_odd(y, x) == float(simpson(y, x=x))
         x_uneven = np.sort(rng.uniform(-1.0, 1.0, n))
         assert _simpson_odd(y, x_uneven) == float(simpson(y, x=x_uneven))
+    # unit spacing, and repeated abscissae (zero-width intervals, which SciPy guards)
+    y = rng.random(9)
+    for x in (np.arange(9.0), np.array([0.0, 1.0, 1.0, 2.5, 3.0, 3.0, 3.0, 4.0, 6.0])):
+        assert _simpson_odd(y, x) == float(simpson(y, x=x))
     # integer samples and abscissae (SciPy takes them): the same floats
     xi, yi = np.arange(0, 70, 2), np.arange(17, -18, -1) ** 2  # 35 samples each
     assert _simpson_odd(yi, xi) == float(simpson(yi, x=xi))

@@ -163,15 +163,34 @@ def _diffs(scratch: Path, todo: dict[str, str]) -> dict[str, str]:
     return json.loads(run.stdout)
 
 
-def run_module(module: str, workdir: Path, max_children: int, reuse: bool = False) -> dict:
+def run_module(
+    module: str, workdir: Path, max_children: int, reuse: bool = False, retest: bool = False
+) -> dict:
     """Run mutmut on one module; its counts, survivors and their diffs.
 
-    With ``reuse`` the results of an earlier run in ``workdir`` are read again instead.
+    With ``reuse`` the results of an earlier run in ``workdir`` are read again instead; with
+    ``retest`` the survivors of an earlier run are run again against the current tests.
     """
     log = workdir / f"{module}.log"
     scratch = workdir / module
     returncode = 0
-    if not (reuse and (scratch / "mutants").is_dir()):
+    if retest and (scratch / "mutants").is_dir():
+        # the current tests against the survivors of the earlier run (killed ones stay killed)
+        ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache")
+        shutil.copytree(ROOT / "tests", scratch / "tests", ignore=ignore, dirs_exist_ok=True)
+        alive = [n for n, (s, _) in _results(scratch).items() if s not in _KILLED]
+        if alive:
+            with log.open("a", encoding="utf-8") as fh:
+                returncode = subprocess.run(
+                    [sys.executable, "-m", "mutmut", "run", "--max-children", str(max_children)]
+                    + alive,
+                    cwd=scratch,
+                    stdout=fh,
+                    stderr=subprocess.STDOUT,
+                    env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"),
+                    check=False,
+                ).returncode
+    elif not (reuse and (scratch / "mutants").is_dir()):
         scratch = _scratch_copy(module, workdir)
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
         with log.open("w", encoding="utf-8") as fh:
@@ -255,6 +274,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="report the results of an earlier run in --workdir instead of running again",
     )
+    parser.add_argument(
+        "--retest",
+        action="store_true",
+        help="run the survivors of an earlier run in --workdir again against the current tests",
+    )
     parser.add_argument("--list", action="store_true", help="print the modules and exit")
     parser.add_argument(
         "--write-setup-cfg",
@@ -281,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     workdir.mkdir(parents=True, exist_ok=True)
     results = []
     for module in modules:
-        r = run_module(module, workdir, args.max_children, reuse=args.reuse)
+        r = run_module(module, workdir, args.max_children, reuse=args.reuse, retest=args.retest)
         results.append(r)
         print(
             f"{module:<11} {r['tested']:5d} mutants, {r['killed']:5d} killed, "
