@@ -161,6 +161,30 @@ CASES = [
     ),
     ("rx-empty", ["evaluate", "--config", "c.toml"], _rx_config(""), "has no receivers"),
     (
+        "rx-empty-file",
+        ["evaluate", "--config", "c.toml"],
+        {"rx.csv": "", "c.toml": '[receivers]\ncsv = "rx.csv"\n'},
+        "receiver file rx.csv is empty",
+    ),
+    (
+        "rx-latin-1",
+        ["evaluate", "--config", "c.toml"],
+        {
+            "rx.csv": RX_HEADER.encode() + b"40.7066,-74.0098,1.5\xb0\n",
+            "c.toml": '[receivers]\ncsv = "rx.csv"\n',
+        },
+        "receiver file rx.csv is not UTF-8 text (byte 0xb0 at offset 45)",
+    ),
+    (
+        "rx-semicolons",
+        ["evaluate", "--config", "c.toml"],
+        {
+            "rx.csv": "lat_deg;lon_deg;height_m\n40.7066;-74.0098;1.5\n",
+            "c.toml": '[receivers]\ncsv = "rx.csv"\n',
+        },
+        "its header is separated by ';', not commas",
+    ),
+    (
         "rx-missing",
         ["evaluate", "--config", "c.toml"],
         {"c.toml": '[receivers]\ncsv = "nowhere.csv"\n'},
@@ -243,6 +267,12 @@ CASES = [
         ["evaluate", "--config", "c.toml"],
         {"c.toml": "[receivers\n"},
         "is not valid TOML",
+    ),
+    (
+        "config-latin-1",
+        ["evaluate", "--config", "c.toml"],
+        {"c.toml": b"# caf\xe9\n[receivers]\ncount = 5\n"},
+        "configuration file c.toml is not UTF-8 text (byte 0xe9 at offset 5), which TOML requires",
     ),
     ("config-missing", ["evaluate", "--config", "nowhere.toml"], {}, "does not exist"),
     ("run-odd-population", ["run", "--population", "7"], {}, "the population must be even"),
@@ -346,7 +376,8 @@ def test_bad_input_is_one_sentence_exit_2_and_writes_nothing(
 ):
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / name).write_text(text)
+        path = tmp_path / name
+        path.write_bytes(text) if isinstance(text, bytes) else path.write_text(text)
     monkeypatch.chdir(tmp_path)
     before = _snapshot(tmp_path)
     code = _exit_status(argv)

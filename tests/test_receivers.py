@@ -176,7 +176,8 @@ def test_csv_receiver_inside_a_building_or_underground(tmp_path, wall_street):
         ("lat_deg,lon_deg,height_m\n95,-74.0,1.5\n", "line 2 has an invalid coordinate"),
         ("lat_deg,lon_deg,height_m\nnan,-74.0,1.5\n", "line 2 has an invalid coordinate"),
         ("lat_deg,lon_deg,height_m\n", "has no receivers"),
-        ("", "lacks the header column"),
+        ("", "is empty"),
+        ("\n \n", "is empty"),
     ],
 )
 def test_csv_errors(tmp_path, text, problem):
@@ -185,6 +186,26 @@ def test_csv_errors(tmp_path, text, problem):
     with pytest.raises(ReceiverError, match=problem) as exc:
         load_receivers_csv(path, [40.7, -74.0, 0.0])
     assert "rx.csv" in str(exc.value)
+
+
+def test_csv_with_a_byte_order_mark_and_crlf_reads_as_without(tmp_path):
+    """A spreadsheet's "CSV UTF-8" (BOM, CRLF line ends) gives the rows of the plain file."""
+    rows = "lat_deg,lon_deg,height_m\n40.7,-74.0,1.5\n40.7001,-74.0,2.5\n"
+    plain, excel = tmp_path / "plain.csv", tmp_path / "excel.csv"
+    plain.write_bytes(rows.encode())
+    excel.write_bytes(b"\xef\xbb\xbf" + rows.replace("\n", "\r\n").encode())
+    want = load_receivers_csv(plain, [40.7, -74.0, 0.0])
+    np.testing.assert_array_equal(load_receivers_csv(excel, [40.7, -74.0, 0.0]), want)
+
+
+def test_csv_not_utf8_or_not_comma_separated_is_named(tmp_path):
+    path = tmp_path / "rx.csv"
+    path.write_bytes(b"lat_deg,lon_deg,height_m,name\n40.7,-74.0,1.5,caf\xe9\n")
+    with pytest.raises(ReceiverError, match=r"rx.csv is not UTF-8 text \(byte 0xe9 at offset 48\)"):
+        load_receivers_csv(path, [40.7, -74.0, 0.0])
+    path.write_text("lat_deg;lon_deg;height_m\n40.7;-74.0;1.5\n")
+    with pytest.raises(ReceiverError, match="separated by ';', not commas"):
+        load_receivers_csv(path, [40.7, -74.0, 0.0])
 
 
 def test_csv_extra_columns_and_blank_lines(tmp_path):

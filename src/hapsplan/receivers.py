@@ -30,6 +30,7 @@ building or below the ground is refused, or dropped and counted when asked
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -457,14 +458,31 @@ def read_receivers_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[n
         raise ReceiverError(f"receiver file {path} does not exist")
     rows: list[tuple[float, float, float]] = []
     lines: list[int] = []
-    with path.open(newline="", encoding="utf-8") as fh:
+    try:  # utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            text = fh.read()
+    except UnicodeDecodeError as exc:
+        raise ReceiverError(
+            f"receiver file {path} is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
+            f"at offset {exc.start}); save it as UTF-8"
+        ) from exc
+    if not text.strip():
+        raise ReceiverError(
+            f"receiver file {path} is empty (need a header line lat_deg,lon_deg,height_m)"
+        )
+    with io.StringIO(text, newline="") as fh:
         reader = csv.DictReader(fh)
         header = [h.strip() for h in (reader.fieldnames or [])]
         missing = [c for c in _CSV_COLUMNS if c not in header]
         if missing:
+            separated = (
+                "; its header is separated by ';', not commas"
+                if len(header) == 1 and ";" in header[0]
+                else ""
+            )
             raise ReceiverError(
                 f"receiver file {path} lacks the header column(s) {', '.join(missing)} "
-                f"(need {','.join(_CSV_COLUMNS)})"
+                f"(need {','.join(_CSV_COLUMNS)}){separated}"
             )
         reader.fieldnames = header
         for row in reader:
