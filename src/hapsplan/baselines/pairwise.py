@@ -1,8 +1,9 @@
 """Pairwise tests between methods over seeds (``docs/algorithm.md`` Sec. 8.3).
 
 Runs of two methods on the same scenario and budget are compared by the two-sided
-Mann-Whitney U test (Wilcoxon rank-sum; scipy's exact distribution when both samples are
-small and untied, its normal approximation otherwise) on the runs' values, with the
+Mann-Whitney U test (Wilcoxon rank-sum; scipy's exact distribution when both samples have
+fewer than 8 runs and no ties, its normal approximation with continuity correction
+otherwise) on the runs' values, with the
 Holm-Bonferroni correction over every pair of one family (one scenario and one measure), and
 the Vargha-Delaney effect size ``A12``, the probability that a run of the first method is
 better (lower) than a run of the second, ties counting one half (Vargha and Delaney, J. Educ.

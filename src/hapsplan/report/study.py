@@ -390,6 +390,7 @@ def write_study_report(
             )
         parts.append(f"<h3>{html.escape(city)}</h3>")
         parts.append(_table(head, body))
+        elite_n = {r["method"]: r["elite_count_median"] for r in mrows}
         tests = [t for c, t in tables["pairwise"] if c == city and t.measure == "elite"]
         if tests:
             parts.append(
@@ -399,11 +400,22 @@ def write_study_report(
             )
             parts.append(
                 _table(
-                    ["first", "second", "median f1 [m]", "p", "p (Holm)", "A12", "better"],
+                    [
+                        "first",
+                        "second",
+                        "median elite HAPS",
+                        "median elite f1 [m]",
+                        "p",
+                        "p (Holm)",
+                        "A12",
+                        "better",
+                    ],
                     [
                         [
                             names.get(t.method_a, t.method_a),
                             names.get(t.method_b, t.method_b),
+                            f"{_fmt(elite_n.get(t.method_a), 1)} / "
+                            f"{_fmt(elite_n.get(t.method_b), 1)}",
                             f"{t.median_a:.2f} / {t.median_b:.2f}",
                             _fmt(t.p_value, 4),
                             _fmt(t.p_holm, 4),
