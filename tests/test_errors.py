@@ -102,10 +102,15 @@ def test_logsumexp_kernel_gives_scipys_floats_bit_for_bit():
         np.array([[0.0, 0.0, -1.0], [-np.inf, -np.inf, -np.inf], [2.0, -np.inf, 2.0]]),
         np.array([[np.inf, 1.0], [np.nan, 0.0], [-1e308, -1e308]]),
         np.array([1.5, -3.0, 1.5]),  # 1-D, a tie for the largest
+        np.array([[1000.0, 999.0], [-1000.0, -2000.0]]),  # exp overflows / underflows
     ]
+    import warnings
+
     for a in cases:
         for keepdims in (False, True):
-            ours = _logsumexp(a, keepdims=keepdims)
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")  # log(0), inf - inf, exp overflow stay quiet
+                ours = _logsumexp(a, keepdims=keepdims)
             theirs = logsumexp(a, axis=-1, keepdims=keepdims)
             np.testing.assert_array_equal(ours, theirs)
             assert np.shape(ours) == np.shape(theirs)
