@@ -146,7 +146,9 @@ def _city_load_lines(city_load: dict | None) -> list[str]:
         f"{city_load['heights_assumed']} assumed; {city_load['skipped_total']} skipped"
         + (f" ({reasons})" if reasons else "")
     )
-    return [line] + ([f"               {city_load['warning']}"] if city_load["warning"] else [])
+    notes = [f"               note: {note}" for note in city_load.get("notes") or ()]
+    warning = [f"               {city_load['warning']}"] if city_load["warning"] else []
+    return [line, *warning, *notes]
 
 
 def _roi_text(roi_lla, area_m2: float | None) -> str:

@@ -342,6 +342,27 @@ def test_run_stores_and_reports_the_load_report(tmp_path, capsys):
     assert "Warning: 11 of 28 buildings got an assumed height" in page
 
 
+def test_the_loader_notes_are_printed_and_in_the_report(tmp_path, capsys):
+    """A loader's notes (here the synthetic city's height draw) reach evaluate and the page."""
+    from hapsplan import cli
+    from hapsplan.report.html import _city_load_text
+
+    config = tmp_path / "c.toml"
+    config.write_text(
+        '[city]\nsource = "itu-p1410:suburban"\nextent_m = 600\n[receivers]\ncount = 3\n'
+    )
+    assert cli.main(["evaluate", "--config", str(config)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("buildings"))
+    assert lines[i + 1].strip().startswith("note: alpha=0.1, beta=750/km^2, gamma=8 m")
+    assert lines[i + 1].endswith("heights drawn from Rayleigh(8 m)")
+    assert lines[i + 2].startswith("epoch")
+    load = {"loaded": 2, "heights_from_tag": 2, "heights_from_levels": 0, "heights_assumed": 0}
+    page = _city_load_text({**load, "skipped_total": 0, "warning": None, "notes": ["a", "b"]})
+    assert page.endswith("0 inputs were skipped. Loader notes: a; b.")
+    assert "Loader notes" not in _city_load_text({**load, "skipped_total": 0, "notes": []})
+
+
 REAL_OSM = Path(__file__).resolve().parents[1] / "data" / "osm"
 
 

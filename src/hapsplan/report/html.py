@@ -136,6 +136,9 @@ def _city_load_text(city_load: Mapping[str, Any] | None) -> str:
         f"{city_load.get('skipped_total')} inputs were skipped"
         + (f" ({reasons})." if reasons else ".")
     )
+    notes = [str(note) for note in city_load.get("notes") or ()]
+    if notes:  # what the loader noted: e.g. a synthetic city's height draw, a mesh's ground
+        text += f" Loader notes: {'; '.join(notes)}."
     if city_load.get("warning"):
         text += f" {str(city_load['warning'])[:1].upper()}{str(city_load['warning'])[1:]}."
     return text
