@@ -263,6 +263,18 @@ CASES = [
         "did you mean 'count'?",
     ),
     (
+        "config-typo-in-a-model-section",
+        ["evaluate", "--config", "c.toml"],
+        {"c.toml": "[errors.satellite.los]\nsigma = 3\n"},
+        "unknown key 'errors.satellite.los.sigma' in errors.satellite.los (did you mean 'sigma_m'",
+    ),
+    (
+        "config-model-section-without-kind",
+        ["evaluate", "--config", "c.toml"],
+        {"c.toml": "[errors.satellite.los]\nsigma_m = 3\n"},
+        "errors.satellite.los.kind is required (a section given in the file replaces its default",
+    ),
+    (
         "config-not-toml",
         ["evaluate", "--config", "c.toml"],
         {"c.toml": "[receivers\n"},

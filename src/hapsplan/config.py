@@ -538,7 +538,11 @@ def _sentence(err: dict, where: str) -> str:
             unit = " [" + desc.rsplit("[", 1)[1].rstrip(".")
     got = err.get("input")
     if err["type"] == "missing":
-        return f"{where}: {key} is required."
+        # a section written in the file replaces its default whole, so its required keys go too
+        return (
+            f"{where}: {key} is required (a section given in the file replaces its default "
+            "whole; 'hapsplan config' prints the defaults to copy)."
+        )
     if isinstance(got, dict):
         return f"{where}: {message}."  # a whole-section rule; its message names the keys
     if message.startswith("Input should be "):
@@ -552,7 +556,10 @@ def parse_config(data: dict[str, Any], where: str = "configuration") -> RunConfi
     try:
         return RunConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_sentence(exc.errors()[0], where)) from None
+        errors = exc.errors()
+        # an unknown key first: it is the likely cause of any other error (a mistyped key)
+        first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+        raise ConfigError(_sentence(first, where)) from None
 
 
 def read_toml(path: Path, what: str = "configuration file") -> dict[str, Any]:
