@@ -250,6 +250,15 @@ CASES = [
         "does not exist",
     ),
     (
+        "city-geojson-projected",
+        ["evaluate", "--config", "c.toml"],
+        {
+            "city.geojson": _geojson_city().replace("13.4", "980000.4"),
+            "c.toml": '[city]\nsource = "city.geojson"\n',
+        },
+        "reproject a file in projected coordinates (metres or feet) to EPSG:4326",
+    ),
+    (
         "city-geojson-not-json",
         ["evaluate", "--config", "c.toml"],
         {"city.geojson": "{not json", "c.toml": '[city]\nsource = "city.geojson"\n'},

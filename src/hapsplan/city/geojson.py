@@ -154,8 +154,14 @@ def load_geojson(
         raise CityError(f"city file {path} has no usable building ({_reasons(skipped)})")
     allxy = np.vstack(rings_lonlat)
     lon, lat = allxy[:, 0], allxy[:, 1]
-    if np.any(np.abs(lat) > 90.0) or np.any(np.abs(lon) > 360.0):
-        raise CityError(f"city file {path} has coordinates outside lon/lat range")
+    outside = np.flatnonzero((np.abs(lat) > 90.0) | (np.abs(lon) > 360.0))
+    if outside.size:
+        k = outside[0]
+        raise CityError(
+            f"city file {path} has coordinates outside lon/lat range (e.g. {lon[k]:g}, "
+            f"{lat[k]:g}): GeoJSON is WGS 84 longitude and latitude in degrees (RFC 7946), "
+            "so reproject a file in projected coordinates (metres or feet) to EPSG:4326"
+        )
     origin = (
         default_origin(lat, lon)
         if origin_lla is None
