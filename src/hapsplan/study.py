@@ -19,8 +19,9 @@ A study file names the cities, the methods and the seeds; every (city, method, s
 
 A city name is ``wall-street`` (the base configuration's city, the embedded Wall Street
 model by default), one of the ITU-R P.1410 environments (``suburban``, ``urban``,
-``dense-urban``, ``high-rise-urban``: ``[city] source = "itu-p1410:<name>"`` with the base's
-``[city] seed`` and ``extent_m``), or the name of a ``[cities.<name>]`` table of ``[city]``
+``dense-urban``, ``high-rise-urban``: ``[city] source = "itu-p1410:<name>"`` and the
+base's other ``[city]`` keys, so seed 0 and 1 km unless the base's own city is such a city
+and sets them), or the name of a ``[cities.<name>]`` table of ``[city]``
 keys. Relative paths are relative to the study file.
 
 Every cell writes ``OUT/cells/<city>/<method>-seed<seed>.json`` (atomically) with, for each
