@@ -339,6 +339,12 @@ CASES = [
     ("export-format", ["export", "run", "--format", "shp"], _fake_run(5), "invalid choice: 'shp'"),
     ("export-no-format", ["export", "run"], _fake_run(5), "the following arguments are required"),
     (
+        "export-out-folder",
+        ["export", "run", "--format", "kml", "--out", "run"],
+        _fake_run(5),
+        "--out run is a folder; give the file to write, e.g. run/plan.kml",
+    ),
+    (
         "export-changed-inputs",
         ["export", "run", "--format", "geojson"],
         _fake_run(99),

@@ -94,3 +94,16 @@ def test_bad_input_is_one_sentence_and_exit_2(args, message):
     assert proc.returncode == 2
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stderr.strip().count("\n") == 0
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """'hapsplan config | head -1': stdout's reader is gone; no error line, exit status 1."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hapsplan", "config"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # before the command writes: its first write finds no reader
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 1
+    assert stderr == ""

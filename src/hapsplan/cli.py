@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -398,6 +399,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from hapsplan import export  # rebuilds the scenario: imported when the command runs
 
+    if args.out is not None and args.out.is_dir():
+        raise ValueError(
+            f"--out {args.out} is a folder; give the file to write, e.g. "
+            f"{args.out / ('plan.' + args.fmt)}"
+        )
     path = export.export_run(args.run_dir, args.fmt, args.out)
     print(f"wrote {path}")
     return 0
@@ -473,6 +479,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hapsplan: interrupted.", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away ('hapsplan evaluate | head'): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
+        return 1
     except (ValueError, OSError) as exc:
         if args.debug:
             raise
