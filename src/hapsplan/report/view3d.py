@@ -66,6 +66,8 @@ def _cone_shell_surfaces(scenario: Scenario, n_az: int = 73, n_r: int = 12) -> l
 #: Display height/width ratio of the HAPS-region scene of the 3D view (vertically
 #: exaggerated, and labelled so).
 _VIEW3D_REGION_Z_ASPECT = 0.3
+#: Horizontal size of the HAPS-region scene's box relative to plotly's default.
+_VIEW3D_REGION_BOX = 0.8
 
 
 def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any = None):
@@ -334,16 +336,21 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
         },
         scene={
             "aspectmode": "data",
+            # plotly's default eye (1.25, 1.25, 1.25) moved back a fifth, so that the vertical
+            # axis's labels and title stay inside the scene's domain
+            "camera": {"eye": {"x": 1.5, "y": 1.5, "z": 1.5}},
             "xaxis_title": "East [m]",
             "yaxis_title": "North [m]",
             "zaxis_title": "Up [m]",
         },
         scene2={
             "aspectmode": "manual",
+            # 0.8 of the scene's box: at full size the vertical axis's labels and title fall
+            # outside the scene's domain, where WebGL clips them
             "aspectratio": {
-                "x": 1.0,
-                "y": 1.0,
-                "z": height_km / (2 * half_width_km) * z_exaggeration,
+                "x": _VIEW3D_REGION_BOX,
+                "y": _VIEW3D_REGION_BOX,
+                "z": _VIEW3D_REGION_BOX * height_km / (2 * half_width_km) * z_exaggeration,
             },
             "xaxis_title": "East of p_c [km]",
             "yaxis_title": "North of p_c [km]",
