@@ -130,3 +130,18 @@ def test_unobservable_sums_raise_no_floating_point_warnings():
         warnings.simplefilter("error")
         out = crlb_3d_from_sums(sums, np.array([0, 3, 5]))
     assert out[0] == np.inf and out[1] == np.inf and np.isfinite(out[2])
+
+
+def test_sliced_sums_cover_many_blocks_and_empty_link_sets():
+    """The fast per-slice sum over more rows than three of its blocks (4096 rows each), and
+    over no links at all (a satellite-only batch has K = 0 HAPS links): numpy's own sums."""
+    from hapsplan.crlb import _sum_last_axis
+
+    rng = np.random.default_rng(9)
+    for shape in [(13_000, 3), (9_000, 12), (4, 2_600, 5)]:
+        a = rng.standard_normal(shape)
+        assert _sum_last_axis(a).tobytes() == a.sum(-1).tobytes()
+    empty = np.zeros((5, 0))
+    assert _sum_last_axis(empty).tobytes() == np.zeros(5).tobytes()
+    sums = fisher_sums(np.zeros((5, 0, 3)), np.zeros((5, 0)))
+    assert sums.shape == (5, 10) and not sums.any()
