@@ -214,9 +214,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.add_argument(
-        "--trials", type=_count_arg("--trials", 1), default=2000, help="trials per receiver"
+        "--trials",
+        type=_count_arg("--trials", 1),
+        default=2000,
+        help="trials per receiver (default: 2000)",
     )
-    p.add_argument("--seed", type=_count_arg("--seed", 0), default=1, help="seed of the draws")
+    p.add_argument(
+        "--seed", type=_count_arg("--seed", 0), default=1, help="seed of the draws (default: 1)"
+    )
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("export", help="write the plan of a finished run as GeoJSON or KML")
