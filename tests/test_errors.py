@@ -89,57 +89,6 @@ def test_invalid_gaussian_is_rejected():
         Gaussian(-1.0)
 
 
-# ------------------------------------------------------ numpy kernels, SciPy's floats exactly
-def test_logsumexp_kernel_gives_scipys_floats_bit_for_bit():
-    from scipy.special import logsumexp
-
-    from hapsplan.errors import _logsumexp
-
-    rng = np.random.default_rng(7)
-    cases = [
-        rng.normal(scale=30.0, size=(257, 3)),
-        rng.normal(scale=800.0, size=(64, 5)),  # terms far below the largest
-        np.array([[0.0, 0.0, -1.0], [-np.inf, -np.inf, -np.inf], [2.0, -np.inf, 2.0]]),
-        np.array([[np.inf, 1.0], [np.nan, 0.0], [-1e308, -1e308]]),
-        np.array([1.5, -3.0, 1.5]),  # 1-D, a tie for the largest
-        np.array([[1000.0, 999.0], [-1000.0, -2000.0]]),  # exp overflows / underflows
-    ]
-    import warnings
-
-    for a in cases:
-        for keepdims in (False, True):
-            with warnings.catch_warnings():
-                warnings.simplefilter("error")  # log(0), inf - inf, exp overflow stay quiet
-                ours = _logsumexp(a, keepdims=keepdims)
-            theirs = logsumexp(a, axis=-1, keepdims=keepdims)
-            np.testing.assert_array_equal(ours, theirs)
-            assert np.shape(ours) == np.shape(theirs)
-
-
-def test_simpson_kernel_gives_scipys_floats_bit_for_bit():
-    from scipy.integrate import simpson
-
-    from hapsplan.errors import _simpson_odd
-
-    rng = np.random.default_rng(3)
-    for n in (3, 5, 2001, 4097):
-        x = np.linspace(-40.0, 55.0, n)
-        y = np.exp(-0.5 * (x / 7.0) ** 2) * (1 + rng.random(n))
-        assert _simpson_odd(y, x) == float(simpson(y, x=x))
-        x_uneven = np.sort(rng.uniform(-1.0, 1.0, n))
-        assert _simpson_odd(y, x_uneven) == float(simpson(y, x=x_uneven))
-    # unit spacing, and repeated abscissae (zero-width intervals, which SciPy guards)
-    y = rng.random(9)
-    for x in (np.arange(9.0), np.array([0.0, 1.0, 1.0, 2.5, 3.0, 3.0, 3.0, 4.0, 6.0])):
-        assert _simpson_odd(y, x) == float(simpson(y, x=x))
-    # integer samples and abscissae (SciPy takes them): the same floats
-    xi, yi = np.arange(0, 70, 2), np.arange(17, -18, -1) ** 2  # 35 samples each
-    assert _simpson_odd(yi, xi) == float(simpson(yi, x=xi))
-    with pytest.raises(ValueError) as info:
-        _simpson_odd(np.ones(4), np.arange(4.0))
-    assert str(info.value) == "_simpson_odd needs an odd number of samples and one x per sample"
-
-
 # ------------------------------------------------- the score, sampling, the quadrature grid
 def _mixture_pdf_and_derivative(model, x):
     """p(x) and p'(x) of a mixture written out from its definition (no log domain)."""

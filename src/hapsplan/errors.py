@@ -112,7 +112,9 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        return _logsumexp(log_c)
+        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
+
+        return logsumexp(log_c, axis=-1)
 
     def score(self, x_m: np.ndarray) -> np.ndarray:
         """Score ``d/dx log p(x)`` [1/m], from the component responsibilities."""
@@ -121,7 +123,9 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        resp = np.exp(log_c - _logsumexp(log_c, keepdims=True))
+        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
+
+        resp = np.exp(log_c - logsumexp(log_c, axis=-1, keepdims=True))
         return np.sum(resp * (-(x - means) / sigmas**2), axis=-1)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -139,62 +143,6 @@ class GaussianMixture:
 
 
 ErrorModel = Gaussian | GaussianMixture
-
-
-# The two numerical kernels below are SciPy 1.17's ``scipy.special.logsumexp`` (real input,
-# last axis) and ``scipy.integrate.simpson`` (odd number of samples, given abscissae), written
-# out step for step in numpy so that they give the same floats: importing scipy.special or
-# scipy.integrate loads most of SciPy (0.3-1 s, most of a run's start-up) for two short
-# formulas. ``tests/test_errors.py`` checks both against SciPy bit for bit.
-def _logsumexp(a: np.ndarray, keepdims: bool = False) -> np.ndarray:
-    """``log(sum(exp(a), axis=-1))`` without overflow: the largest terms are taken out of
-    the sum and ``log1p`` adds the rest (SciPy's algorithm)."""
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        out_inf = np.log(np.sum(np.exp(a), axis=-1, keepdims=True))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a_max = np.max(a, axis=-1, keepdims=True)
-        is_max = a == a_max
-        m = np.sum(is_max.astype(a.dtype), axis=-1, keepdims=True, dtype=a.dtype)
-        rest = np.exp(np.where(is_max, -np.inf, a) - a_max)
-        total = np.sum(rest, axis=-1, keepdims=True, dtype=rest.dtype)
-        total = np.where(total == 0, total, total / m)
-        sign = np.sign(total + 1) * np.sign(m)
-        total = np.where(total < -1, -total - 2, total)
-        out = np.log1p(total) + np.log(np.abs(m)) + a_max
-        out[sign < 0] = np.nan
-    out = np.where(np.isfinite(out), out, out_inf)
-    if not keepdims:
-        out = np.squeeze(out, axis=-1)
-    return out[()] if out.ndim == 0 else out
-
-
-def _simpson_odd(y: np.ndarray, x: np.ndarray) -> float:
-    """Composite Simpson integral of samples ``y`` at abscissae ``x`` (1-D, odd length),
-    with the unequal-spacing weights (SciPy's ``simpson``)."""
-    y = np.asarray(y, dtype=float)
-    x = np.asarray(x, dtype=float)
-    n = y.shape[0]
-    if n % 2 == 0 or x.shape != y.shape:
-        raise ValueError("_simpson_odd needs an odd number of samples and one x per sample")
-    h = np.diff(x)
-    h0 = h[0 : n - 2 : 2]
-    h1 = h[1 : n - 1 : 2]
-    hsum = h0 + h1
-    hprod = h0 * h1
-    h0divh1 = np.true_divide(h0, h1, out=np.zeros_like(h0), where=h1 != 0)
-    tmp = (
-        hsum
-        / 6.0
-        * (
-            y[0 : n - 2 : 2]
-            * (2.0 - np.true_divide(1.0, h0divh1, out=np.zeros_like(h0divh1), where=h0divh1 != 0))
-            + y[1 : n - 1 : 2]
-            * (hsum * np.true_divide(hsum, hprod, out=np.zeros_like(hsum), where=hprod != 0))
-            + y[2:n:2] * (2.0 - h0divh1)
-        )
-    )
-    return float(np.sum(tmp))
 
 
 def fisher_information(model: ErrorModel) -> float:
@@ -226,7 +174,9 @@ def fisher_information(model: ErrorModel) -> float:
     n = int(np.ceil((hi - lo) / np.min(sigmas) * QUADRATURE_NODES_PER_SIGMA)) | 1  # odd
     x = np.linspace(lo, hi, max(n, 2001))
     integrand = np.exp(model.log_pdf(x)) * model.score(x) ** 2
-    return float(_simpson_odd(integrand, x))
+    from scipy.integrate import simpson  # SciPy loads on first use, not at start-up
+
+    return float(simpson(integrand, x=x))
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ is :meth:`hapsplan.region.HapsRegion.project`, applied by the engine after each 
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -17,39 +16,16 @@ from numpy.typing import ArrayLike, NDArray
 from hapsplan.optimize.settings import OptimizerSettings
 
 
-@functools.cache
 def _linear_sum_assignment() -> Callable:
-    """:func:`scipy.optimize.linear_sum_assignment`, loaded without ``scipy.optimize``.
+    """:func:`scipy.optimize.linear_sum_assignment`, imported on first use.
 
-    ``import scipy.optimize`` loads most of SciPy (linalg, sparse, special, fft, spatial:
-    0.3-1 s, the largest part of a run's start-up), for one compiled function that needs
-    none of it. Its extension module is loaded on its own, on first use; where SciPy lays
-    it out differently, the public import is used. Either way it is the same function.
+    SciPy is imported where it is used rather than at start-up (issue: start-up time); by
+    the time parents are paired the scenario has already loaded ``scipy.integrate``, so this
+    import costs next to nothing then.
     """
-    try:
-        import importlib.machinery
-        import importlib.util
-        import sys
-        from pathlib import Path
+    from scipy.optimize import linear_sum_assignment
 
-        import scipy
-
-        name = "scipy.optimize._lsap"
-        module = sys.modules.get(name)
-        if module is None:
-            folder = Path(scipy.__file__).parent / "optimize"
-            for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-                if (folder / f"_lsap{suffix}").is_file():
-                    spec = importlib.util.spec_from_file_location(name, folder / f"_lsap{suffix}")
-                    module = importlib.util.module_from_spec(spec)
-                    spec.loader.exec_module(module)
-                    sys.modules[name] = module  # a later import of scipy.optimize reuses it
-                    break
-        return module.linear_sum_assignment
-    except Exception:  # noqa: BLE001 - any other layout: the public import
-        from scipy.optimize import linear_sum_assignment
-
-        return linear_sum_assignment
+    return linear_sum_assignment
 
 
 def _broadcast_genes(
