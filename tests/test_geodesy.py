@@ -67,3 +67,26 @@ def test_zenith_azimuth_is_zero():
     np.testing.assert_array_equal(az, [0.0, 0.0])
     np.testing.assert_allclose(el, 90.0, atol=1e-9)
     np.testing.assert_allclose(rng_m, 2.0e7)
+
+
+def test_a_single_point_converts_like_a_batch_of_one():
+    lla = np.array([40.7069, -74.0113, 35.0])
+    ecef = geodesy.lla_to_ecef(lla)
+    assert ecef.shape == (3,)
+    one = geodesy.ecef_to_lla(ecef)
+    assert one.shape == (3,)
+    np.testing.assert_array_equal(one, geodesy.ecef_to_lla(ecef[None])[0])
+    np.testing.assert_allclose(one, lla, rtol=0, atol=1e-9)
+
+
+def test_azimuth_of_a_sub_metre_horizontal_offset_and_no_warning_at_zero_range():
+    import warnings
+
+    # 0.5 m east and 10 m up: azimuth 90 deg, elevation atan(10 / 0.5)
+    az, el, rng = geodesy.enu_look_angles([0.5, 0.0, 10.0])
+    assert az == pytest.approx(90.0) and el == pytest.approx(np.degrees(np.arctan(20.0)))
+    assert geodesy.enu_look_angles([0.0, -0.3, 0.0])[0] == pytest.approx(180.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # 0 / 0 at zero range stays quiet
+        az, el, rng = geodesy.enu_look_angles([0.0, 0.0, 0.0])
+    assert az == 0.0 and rng == 0.0 and np.isnan(el)
