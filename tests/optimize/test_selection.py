@@ -66,7 +66,7 @@ STAIRCASE_F1 = np.array([22.9, 19.5, 17.7, 16.3, 15.8])
 
 
 def test_objective_crowding_reproduces_the_staircase_example():
-    """algorithm.md Sec. 2.5 worked example, by hand.
+    """docs/algorithm.md Sec. 2.5 worked example, by hand.
 
     f1 sorted ascending: 15.8 (N6) 16.3 (N5) 17.7 (N4) 19.5 (N3) 22.9 (N2); range 7.1.
       N6 (min) -> 1; N2 (max) -> 0; N5 = (17.7-15.8)/7.1 = 0.2676; N4 = (19.5-16.3)/7.1 =
@@ -181,7 +181,7 @@ def test_elite_selection_eq_1_2():
 
 
 def _pool_two_fronts():
-    """Front 1: (10, 2), (9, 3), (8, 4). Front 2: the staircase of algorithm.md Sec. 2.5."""
+    """Front 1: (10, 2), (9, 3), (8, 4). Front 2: the staircase of docs/algorithm.md Sec. 2.5."""
     f1 = np.concatenate([[10.0, 9.0, 8.0], STAIRCASE_F1])
     counts = np.concatenate([[2, 3, 4], STAIRCASE_N])
     pos = np.zeros((8, 8, 3))  # identical positions: d_dec = 0 in every front

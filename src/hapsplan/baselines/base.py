@@ -31,7 +31,8 @@ class BaselineResult:
     best_f1 : float
         Average 3D CRLB [m] of the elite.
     best_feasible : bool
-        Whether the elite meets ``tau`` (False: the infeasible fallback of algorithm.md Sec. 5.1).
+        Whether the elite meets ``tau`` (False: the infeasible fallback of
+        docs/algorithm.md Sec. 5.1).
     best_positions_enu_m : (best_count, 3) float
         Elite HAPS positions in the region-centre ENU frame [m].
     lowest_f1_by_count : dict[int, float]
