@@ -243,6 +243,32 @@ def test_geojson_with_half_its_heights_missing_keeps_every_feature(tmp_path):
     }
 
 
+def test_geojson_heights_under_another_key_are_pointed_out(tmp_path):
+    """Footprints with 'height' (OSM, Overture, Microsoft) and the NYC default key: a note."""
+    feats = [
+        {
+            "type": "Feature",
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": [[[lon, lat] for lat, lon in _square(i)]],
+            },
+            "properties": {"height": 30 + i},
+        }
+        for i in range(4)
+    ]
+    path = tmp_path / "h.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    guessed = City.from_geojson(path).load_report
+    assert guessed.heights_assumed == 4
+    assert guessed.notes == (
+        "no feature has a usable 'height_roof', but 4 have 'height': set [city] "
+        'height_property = "height" (and height_units) to read it',
+    )
+    read = City.from_geojson(path, height_property="height", units="m")
+    np.testing.assert_allclose(read.heights_m, [30, 31, 32, 33], rtol=0, atol=1e-9)
+    assert read.load_report.heights_from_tag == 4 and read.load_report.notes == ()
+
+
 def test_height_rule_chain_unit_cases():
     rule = HeightRule()
     assert rule.height({"height": "7 m", "building:levels": "9"}) == (7.0, "tag", [])

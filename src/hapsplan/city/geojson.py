@@ -26,6 +26,22 @@ from hapsplan.geodesy import lla_to_enu
 __all__ = ["load_geojson"]
 
 
+#: Property names that other GeoJSON sources give the building height under (OSM through
+#: osmtogeojson, Overture Maps and Microsoft's footprints use ``height``).
+_OTHER_HEIGHT_KEYS = frozenset({"height", "building:height", "height_m", "HEIGHT", "Height"})
+
+
+def _other_height_note(other: dict[str, int], height_property: str, from_data: int) -> tuple:
+    """A note when no feature has ``height_property`` but some have another height key."""
+    if from_data or not other:
+        return ()
+    key, n = max(sorted(other.items()), key=lambda kv: kv[1])
+    return (
+        f"no feature has a usable '{height_property}', but {n} have '{key}': set [city] "
+        f'height_property = "{key}" (and height_units) to read it',
+    )
+
+
 def load_geojson(
     path: str | Path,
     origin_lla: ArrayLike | None = None,
@@ -105,6 +121,7 @@ def load_geojson(
     grounds: list[float] = []
     n_poly = 0
     tally = HeightTally()
+    other_keys: dict[str, int] = {}  # height-like properties that height_property is not
     for i_feature, feature in enumerate(features):
         geom = feature.get("geometry") if isinstance(feature, dict) else None
         props = (feature.get("properties") or {}) if isinstance(feature, dict) else {}
@@ -114,6 +131,8 @@ def load_geojson(
         if not isinstance(props, dict):
             props = {}
         h, h_source, unreadable = rule.height(props, units, height_property)
+        for key in _OTHER_HEIGHT_KEYS.intersection(props).difference([height_property]):
+            other_keys[key] = other_keys.get(key, 0) + 1
         if h is None:
             count_skip(skipped, f"no {height_property} or building:levels (no default height)")
             continue
@@ -197,7 +216,7 @@ def load_geojson(
         heights_from_tag=tally.from_tag,
         heights_from_levels=tally.from_levels,
         heights_assumed=tally.assumed,
-        notes=tally.notes(),
+        notes=tally.notes() + _other_height_note(other_keys, height_property, tally.from_tag),
     )
     return FootprintSet(
         footprints_enu_m=footprints,
