@@ -130,3 +130,106 @@ def test_generation_record_to_dict_matches_asdict():
     ref["count_histogram"] = {"1": 20, "2": 30}
     assert json.dumps(rec.to_dict()) == json.dumps(ref)
     assert GenerationRecord.from_dict(rec.to_dict()).to_dict().keys() == ref.keys()
+
+
+def _crossover_pairs_reference(ca, xa, cb, xb, sa, sb, settings, box, rng, fresh):
+    """The pair-by-pair loop of :func:`crossover_pairs` before its batched alignment."""
+    from hapsplan.optimize.operators import (
+        _gene_bounds,
+        align_positions,
+        assemble_child,
+        blx_alpha_crossover,
+        normalise_to_box,
+        round_count,
+        sbx_crossover,
+    )
+
+    k_pairs, n_max = xa.shape[0], xa.shape[1]
+    swap = ca > cb
+    c_s, c_l = np.where(swap, cb, ca), np.where(swap, ca, cb)
+    x_s = np.where(swap[:, None, None], xb, xa)
+    x_l = np.where(swap[:, None, None], xa, xb)
+    op_s, op_l = np.where(swap, sb, sa), np.where(swap, sa, sb)
+    x_l_al = np.zeros_like(x_l)
+    z_s, z_l = normalise_to_box(x_s, box), normalise_to_box(x_l, box)
+    for k in range(k_pairs):
+        order = align_positions(z_s[k, : c_s[k]], z_l[k, : c_l[k]], settings.alignment, rng)
+        x_l_al[k, : c_l[k]] = x_l[k, order]
+    centre = 0.5 * (box[0] + box[1])
+    slots = np.arange(n_max)[None, :]
+    x_s = np.where((slots < c_s[:, None])[..., None], x_s, centre)
+    x_l_al = np.where((slots < c_l[:, None])[..., None], x_l_al, centre)
+    g_s = np.concatenate([c_s[:, None].astype(float), x_s.reshape(k_pairs, -1)], axis=1)
+    g_l = np.concatenate([c_l[:, None].astype(float), x_l_al.reshape(k_pairs, -1)], axis=1)
+    lower, upper = _gene_bounds(settings, box, n_max)
+    child_s, child_l = np.empty_like(g_s), np.empty_like(g_l)
+    use_sbx = op_s | op_l
+    if np.any(use_sbx):
+        s1, s2 = sbx_crossover(
+            g_s[use_sbx],
+            g_l[use_sbx],
+            lower,
+            upper,
+            settings.eta_crossover,
+            rng,
+            settings.sbx_prob_var,
+            settings.sbx_prob_swap,
+            settings.sbx_bounded,
+        )
+        sbx_s, sbx_l = np.zeros_like(g_s), np.zeros_like(g_l)
+        sbx_s[use_sbx], sbx_l[use_sbx] = s1, s2
+        child_s[op_s], child_l[op_l] = sbx_s[op_s], sbx_l[op_l]
+    use_blx = ~op_s | ~op_l
+    if np.any(use_blx):
+        b1, b2 = blx_alpha_crossover(
+            g_s[use_blx], g_l[use_blx], lower, upper, settings.blx_alpha, rng
+        )
+        blx_s, blx_l = np.zeros_like(g_s), np.zeros_like(g_l)
+        blx_s[use_blx], blx_l[use_blx] = b1, b2
+        child_s[~op_s], child_l[~op_l] = blx_s[~op_s], blx_l[~op_l]
+    n_s = round_count(child_s[:, 0], settings.count_min, settings.count_max)
+    n_l = round_count(child_l[:, 0], settings.count_min, settings.count_max)
+    p_s = child_s[:, 1:].reshape(k_pairs, n_max, 3)
+    p_l = child_l[:, 1:].reshape(k_pairs, n_max, 3)
+    out_s, out_l = np.zeros_like(xa), np.zeros_like(xa)
+    for k in range(k_pairs):
+        unmatched = x_l_al[k, c_s[k] : c_l[k]]
+        out_s[k, : n_s[k]] = assemble_child(p_s[k, : c_s[k]], unmatched, n_s[k], rng, fresh)
+        out_l[k, : n_l[k]] = assemble_child(p_l[k, : c_s[k]], unmatched, n_l[k], rng, fresh)
+    return (
+        np.where(swap, n_l, n_s),
+        np.where(swap[:, None, None], out_l, out_s),
+        np.where(swap, n_s, n_l),
+        np.where(swap[:, None, None], out_s, out_l),
+    )
+
+
+def test_crossover_pairs_bit_identical_to_pair_by_pair_loop():
+    from hapsplan.optimize import OptimizerSettings
+    from hapsplan.optimize.engine import _FreshPositions
+    from hapsplan.optimize.operators import crossover_pairs
+    from hapsplan.region import HapsRegion
+
+    region = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
+    box = np.array(region.box_enu_m)
+    settings = OptimizerSettings.preset("paper", population=50, generations=10)
+    assert settings.alignment == "hungarian" and settings.normalize_distances
+    gen = np.random.default_rng(11)
+    for trial in range(150):
+        k, n_max = int(gen.integers(1, 30)), settings.count_max
+        ca, cb = gen.integers(1, n_max + 1, k), gen.integers(1, n_max + 1, k)
+        if trial % 5 == 0:  # equal counts: no unmatched HAPS
+            cb = ca.copy()
+        xa = box[0] + gen.random((k, n_max, 3)) * (box[1] - box[0])
+        xb = box[0] + gen.random((k, n_max, 3)) * (box[1] - box[0])
+        if trial % 7 == 0:  # shared HAPS: tied costs in the assignment
+            xb[:, :3] = xa[:, :3]
+        sa, sb = gen.random(k) < 0.5, gen.random(k) < 0.5
+        outs = []
+        for fn in (crossover_pairs, _crossover_pairs_reference):
+            rng = np.random.default_rng(trial)
+            got = fn(ca, xa, cb, xb, sa, sb, settings, box, rng, _FreshPositions(region, rng))
+            outs.append((got, rng.random()))
+        for new, ref in zip(outs[0][0], outs[1][0], strict=True):
+            assert new.dtype == ref.dtype and new.tobytes() == ref.tobytes()
+        assert outs[0][1] == outs[1][1]  # the same random draws, in the same order

@@ -403,9 +403,30 @@ def crossover_pairs(
     z_s, z_l = x_s, x_l
     if settings.normalize_distances:
         z_s, z_l = normalise_to_box(x_s, box), normalise_to_box(x_l, box)
-    for k in range(k_pairs):
-        order = align_positions(z_s[k, : c_s[k]], z_l[k, : c_l[k]], settings.alignment, rng)
-        x_l_al[k, : c_l[k]] = x_l[k, order]
+    if settings.alignment == "hungarian" and k_pairs:
+        # align_positions per pair, with every pair's cost matrix from one norm over all slot
+        # pairs (the same elementwise values) and the pairs' random draws in the same order.
+        cost_all = np.linalg.norm(z_s[:, :, None, :] - z_l[:, None, :, :], axis=-1)
+        lsa = _linear_sum_assignment()
+        slot_idx = np.arange(n_max)
+        for k, (n_a, n_b) in enumerate(zip(c_s.tolist(), c_l.tolist(), strict=True)):
+            if n_a == 0:
+                order = align_positions(z_s[k, :0], z_l[k, :n_b], "hungarian", rng)
+            else:
+                rows, cols = lsa(cost_all[k, :n_a, :n_b])
+                order = cols[np.argsort(rows)]
+                if n_b > n_a:
+                    unmatched = np.ones(n_b, dtype=bool)
+                    unmatched[order] = False
+                    rest = slot_idx[:n_b][unmatched]
+                    if rest.size > 1:
+                        rest = rng.permutation(rest)
+                    order = np.concatenate([order, rest])
+            x_l_al[k, :n_b] = x_l[k, order]
+    else:
+        for k in range(k_pairs):
+            order = align_positions(z_s[k, : c_s[k]], z_l[k, : c_l[k]], settings.alignment, rng)
+            x_l_al[k, : c_l[k]] = x_l[k, order]
 
     # Unused slots are crossed too (fixed-shape arrays, their children are discarded); give
     # them the box centre so that every gene lies within its bounds.
@@ -449,12 +470,22 @@ def crossover_pairs(
     n_l = round_count(child_l[:, 0], settings.count_min, settings.count_max)
     p_s = child_s[:, 1:].reshape(k_pairs, n_max, 3)
     p_l = child_l[:, 1:].reshape(k_pairs, n_max, 3)
-    out_s = np.zeros_like(xa)
-    out_l = np.zeros_like(xa)
-    for k in range(k_pairs):
+    # assemble_child for every child: the children whose count lies in [n_A, n_B] (no random
+    # draw) all at once, the others pair by pair in the order of the draws (a before b).
+    slot_k = slots[..., None]
+    n_s3, n_l3, c_s3 = n_s[:, None, None], n_l[:, None, None], c_s[:, None, None]
+    out_s = np.where(slot_k < c_s3, p_s, np.where(slot_k < n_s3, x_l_al, 0.0))
+    out_l = np.where(slot_k < c_s3, p_l, np.where(slot_k < n_l3, x_l_al, 0.0))
+    draw_s = (n_s < c_s) | (n_s > c_l)
+    draw_l = (n_l < c_s) | (n_l > c_l)
+    for k in np.flatnonzero(draw_s | draw_l).tolist():
         unmatched = x_l_al[k, c_s[k] : c_l[k]]
-        out_s[k, : n_s[k]] = assemble_child(p_s[k, : c_s[k]], unmatched, n_s[k], rng, fresh)
-        out_l[k, : n_l[k]] = assemble_child(p_l[k, : c_s[k]], unmatched, n_l[k], rng, fresh)
+        if draw_s[k]:
+            out_s[k] = 0.0
+            out_s[k, : n_s[k]] = assemble_child(p_s[k, : c_s[k]], unmatched, n_s[k], rng, fresh)
+        if draw_l[k]:
+            out_l[k] = 0.0
+            out_l[k, : n_l[k]] = assemble_child(p_l[k, : c_s[k]], unmatched, n_l[k], rng, fresh)
     counts_1 = np.where(swap, n_l, n_s)
     counts_2 = np.where(swap, n_s, n_l)
     pos_1 = np.where(swap[:, None, None], out_l, out_s)
