@@ -93,7 +93,7 @@ def ecef_to_lla(ecef_m: ArrayLike) -> NDArray[np.float64]:
         sin_p = z / np.sqrt(r2 + z**2)
         v = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_p**2)
         z_next = z0 + v * WGS84_E2 * sin_p
-        done = np.all(np.abs(z_next - z) < 1e-6)
+        done = bool((np.abs(z_next - z) < 1e-6).all())
         z = z_next
         if done:
             break

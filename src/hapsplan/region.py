@@ -207,7 +207,7 @@ class HapsRegion:
             p = t[..., None] * d
             lla = self.to_lla(p)
             err = lla[..., 2] - alt_m
-            if np.all(np.abs(err) < _EDGE_TOL_M):
+            if (np.abs(err) < _EDGE_TOL_M).all():
                 break
             slope = np.sum(self._up_enu(lla) * d, axis=-1)
             t = t - err / slope
@@ -235,7 +235,7 @@ class HapsRegion:
             step[ok] = -0.5 * delta * num[ok] / den[ok]
             step = np.clip(step, -0.05, 0.05)
             az = az + step
-            if np.all(np.abs(step) < 1e-11):
+            if (np.abs(step) < 1e-11).all():
                 break
         return self._edge_range(az, np.full_like(az, alt_m))[:, None] * self._ray_dir(az)
 
