@@ -406,7 +406,10 @@ def crossover_pairs(
     if settings.alignment == "hungarian" and k_pairs:
         # align_positions per pair, with every pair's cost matrix from one norm over all slot
         # pairs (the same elementwise values) and the pairs' random draws in the same order.
-        cost_all = np.linalg.norm(z_s[:, :, None, :] - z_l[:, None, :, :], axis=-1)
+        # Coordinate by coordinate ((K, N, N) differences, no length-3 inner axis): the same
+        # floats as np.linalg.norm(a[:, None] - b[None], axis=-1) in align_positions.
+        dx, dy, dz = (z_s[:, :, None, k] - z_l[:, None, :, k] for k in range(3))
+        cost_all = np.sqrt((dx * dx + dy * dy) + dz * dz)
         lsa = _linear_sum_assignment()
         slot_idx = np.arange(n_max)
         for k, (n_a, n_b) in enumerate(zip(c_s.tolist(), c_l.tolist(), strict=True)):

@@ -106,8 +106,10 @@ def annd_matrix(
         slot = np.arange(len(points))
     n_pts = len(points)
     dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
-    diff = points[:, None, :] - points[None, :, :]
-    dx, dy, dz = diff[..., 0], diff[..., 1], diff[..., 2]
+    # Coordinate by coordinate (contiguous (n, n) differences, not a slow length-3 inner axis):
+    # the same subtractions, so the same floats as np.linalg.norm(diff, axis=-1).
+    px, py, pz = (np.ascontiguousarray(points[:, k]) for k in range(3))
+    dx, dy, dz = px[:, None] - px[None, :], py[:, None] - py[None, :], pz[:, None] - pz[None, :]
     dist[:n_pts, :n_pts] = np.sqrt((dx * dx + dy * dy) + dz * dz)  # == np.linalg.norm(diff)
     slots = np.full((m, n_max), n_pts)
     slots[active] = slot.reshape(-1)
