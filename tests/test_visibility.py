@@ -357,3 +357,46 @@ def test_elevation_mask_against_geodesy():
     for i in range(3):
         assert mask[i, 2 * i] and not mask[i, 2 * i + 1]
     assert mask[0, -1] and mask[1, -1] and not mask[2, -1]
+
+
+def test_sources_within_the_start_offset_mixed_with_ordinary_links():
+    """A source closer than RAY_START_OFFSET_M is LOS (no segment is left to test); the other
+    links of the same batch are still traced: short ones into a wall and long ones past it,
+    by Embree and the exact oracle alike, one pair at a time or as a matrix."""
+    city = city_of([box(0.0, -20.0, 10.0, 20.0)], [15.0])
+    rx = np.array([[-0.5, 0.0, 1.5]] * 5)
+    src = np.array(
+        [
+            [-0.5, 0.0, 1.5 + 0.4e-3],  # 0.4 mm away: LOS by rule 1
+            [0.3, 0.0, 1.5],  # 0.8 m away, 0.3 m inside the wall: blocked
+            [-0.5, 0.0, 2.1],  # 0.6 m straight up: free
+            [30.0, 0.0, 1.5],  # through the building
+            [-0.5, -300.0, 40.0],  # along the street, above nothing
+        ]
+    )
+    expected = np.array([True, False, True, False, True])
+    emb, ora = los_both(city, rx, src)
+    np.testing.assert_array_equal(emb, expected)
+    np.testing.assert_array_equal(ora, expected)
+    matrix = vis.los_matrix(city.engine, rx[:1], src)
+    np.testing.assert_array_equal(matrix, expected[None, :])
+
+
+def test_bad_point_arrays_are_named_in_the_refusal():
+    city = city_of([box(0.0, 0.0, 1.0, 1.0)], [1.0])
+    for fn in (
+        lambda r, s: vis.los_matrix(city.engine, r, s),
+        lambda r, s: vis.los_pairs(city.engine, r, s),
+        lambda r, s: segment_blocked_by_prisms_exact(r, s, city.footprints_enu_m, [0.0], [1.0]),
+    ):
+        with pytest.raises(ValueError) as info:
+            fn(np.zeros((2, 2)), np.zeros((2, 3)))
+        assert str(info.value) == "rx_enu_m must have shape (N, 3), got (2, 2)"
+        with pytest.raises(ValueError) as info:
+            fn(np.zeros((2, 3)), [[0.0, 0.0, np.inf]] * 2)
+        assert str(info.value) == "src_enu_m has non-finite coordinates"
+    with pytest.raises(ValueError) as info:
+        segment_blocked_by_prisms_exact(
+            np.zeros((2, 3)), np.zeros((3, 3)), city.footprints_enu_m, [0.0], [1.0]
+        )
+    assert str(info.value) == "rx_enu_m (2, 3) and src_enu_m (3, 3) must match"
