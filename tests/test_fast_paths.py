@@ -113,6 +113,23 @@ def test_objective_memo_returns_the_same_bits():
     assert len(sc._objective_memo) == 25 + 3 + 1
 
 
+def test_haps_links_unit_vectors_bit_identical_to_plain_formula():
+    from hapsplan import geodesy
+    from hapsplan.scenario import Scenario
+
+    sc = Scenario.wall_street(receivers={"count": 30})
+    rng = np.random.default_rng(5)
+    haps = sc.region.sample(rng, 40 * 8).reshape(40, 8, 3)
+    haps[3, 2] = haps[3, 1]  # a repeated HAPS
+    got = sc.haps_links(haps)
+    d = sc.region_to_city_enu(haps)[:, None, :, :] - sc.receivers_enu_m[None, :, None, :]
+    r = np.linalg.norm(d, axis=-1)
+    unit = d / np.where(r > 0, r, 1.0)[..., None]
+    assert got["unit"].tobytes() == unit.tobytes()
+    visible = geodesy.above_elevation_mask(unit, sc._receiver_up_city, sc.elevation_mask_deg)
+    assert np.array_equal(got["visible"], visible)
+
+
 def test_run_reports_evaluation_and_checkpoint_time(tmp_path):
     from hapsplan.config import parse_config
     from hapsplan.runner import run_experiment

@@ -524,9 +524,15 @@ class Scenario:
         act = np.ones((n_cand, n_slots), bool) if active is None else np.asarray(active, bool)
         haps_city = self.region_to_city_enu(haps)  # (C, K, 3)
         rx = self.receivers_enu_m
-        d = haps_city[:, None, :, :] - rx[None, :, None, :]  # (C, N, K, 3)
-        rng = _norm_last_axis(d)
-        unit = d / np.where(rng > 0, rng, 1.0)[..., None]
+        # Receiver-to-HAPS vectors, ranges and unit vectors coordinate by coordinate ((C, N, K)
+        # arrays, no slow length-3 inner axis): the same subtractions, _norm_last_axis and
+        # divisions, so the same floats.
+        d = [haps_city[:, None, :, k] - rx[None, :, None, k] for k in range(3)]  # 3 x (C, N, K)
+        rng = np.sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2])
+        den = np.where(rng > 0, rng, 1.0)
+        unit = np.empty((n_cand, rx.shape[0], n_slots, 3))
+        for k in range(3):
+            np.divide(d[k], den, out=unit[..., k])
         visible = (
             geodesy.above_elevation_mask(unit, self._receiver_up_city, self.elevation_mask_deg)
             & act[:, None, :]
