@@ -338,3 +338,12 @@ def test_inputs_are_stored_as_floats_and_refusals_are_exact_sentences():
         assert str(info.value) == message
     HapsRegion([89.99, 0.0, 0.0])  # just inside both poles
     HapsRegion([-89.99, 0.0, 0.0])
+
+
+def test_sample_of_no_points_and_a_negative_count():
+    region = HapsRegion([40.7, -74.0, 0.0])
+    empty = region.sample(np.random.default_rng(0), 0)
+    assert empty.shape == (0, 3) and empty.dtype == np.float64
+    with pytest.raises(ValueError) as info:
+        region.sample(np.random.default_rng(0), -1)
+    assert str(info.value) == "n must be non-negative"
