@@ -233,3 +233,21 @@ def test_crossover_pairs_bit_identical_to_pair_by_pair_loop():
         for new, ref in zip(outs[0][0], outs[1][0], strict=True):
             assert new.dtype == ref.dtype and new.tobytes() == ref.tobytes()
         assert outs[0][1] == outs[1][1]  # the same random draws, in the same order
+
+
+def test_record_counts_match_the_per_count_formulas():
+    from hapsplan.optimize.engine import _by_count
+
+    gen = np.random.default_rng(2)
+    for trial in range(200):
+        n = int(gen.integers(1, 60))
+        counts = gen.integers(1, 9, n)
+        f1 = np.round(gen.random(n) * 30.0, int(gen.integers(0, 3)))
+        f1[gen.random(n) < 0.1] = np.inf
+        if trial % 4 == 0:
+            f1[gen.random(n) < 0.1] = np.nan
+        lowest, hist = _by_count(f1, counts)
+        ref_lowest = {int(k): float(np.min(f1[counts == k])) for k in np.unique(counts)}
+        ref_hist = {int(k): int(np.count_nonzero(counts == k)) for k in np.unique(counts)}
+        assert json.dumps(lowest) == json.dumps(ref_lowest)  # NaN-safe, order-sensitive
+        assert json.dumps(hist) == json.dumps(ref_hist)

@@ -52,8 +52,23 @@ def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
     return np.random.Generator(bit_gen)
 
 
+def _by_count(
+    f1: NDArray[np.float64], counts: NDArray[np.int64]
+) -> tuple[dict[int, float], dict[int, int]]:
+    """Lowest ``f1`` and number of individuals per count, in ascending count order."""
+    values, which = np.unique(counts, return_inverse=True)
+    lowest = np.full(len(values), np.inf)
+    with np.errstate(invalid="ignore"):  # a NaN stays NaN, as under np.min
+        np.minimum.at(lowest, which.reshape(-1), np.asarray(f1, dtype=float).reshape(-1))
+    number = np.bincount(which.reshape(-1), minlength=len(values))
+    keys = values.tolist()
+    return dict(zip(keys, lowest.tolist(), strict=True)), dict(
+        zip(keys, number.tolist(), strict=True)
+    )
+
+
 def _lowest_by_count(f1: NDArray[np.float64], counts: NDArray[np.int64]) -> dict[int, float]:
-    return {int(n): float(np.min(f1[counts == n])) for n in np.unique(counts)}
+    return _by_count(f1, counts)[0]
 
 
 class ASDNSGA2:
@@ -143,13 +158,13 @@ class ASDNSGA2:
         e, feasible = elite_index(f1, counts, self.settings.threshold_m)
         crossed = int(stats.get("crossover_children", 0))
         sbx = int(stats.get("sbx_children", 0))
-        hist = {int(n): int(np.count_nonzero(counts == n)) for n in np.unique(counts)}
+        lowest, hist = _by_count(f1, counts)
         return GenerationRecord(
             generation=generation,
             best_count=int(counts[e]),
             best_f1=float(f1[e]),
             best_feasible=bool(feasible),
-            lowest_f1_by_count=_lowest_by_count(f1, counts),
+            lowest_f1_by_count=lowest,
             sbx_fraction=sbx / crossed if crossed else float("nan"),
             evaluations=int(evaluations),
             crossover_children=crossed,
