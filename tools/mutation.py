@@ -178,7 +178,8 @@ def run_module(
         # the current tests against the survivors of the earlier run (killed ones stay killed)
         ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache")
         shutil.copytree(ROOT / "tests", scratch / "tests", ignore=ignore, dirs_exist_ok=True)
-        alive = [n for n, (s, _) in _results(scratch).items() if s not in _KILLED]
+        earlier = _results(scratch)
+        alive = [n for n, (s, _) in earlier.items() if s not in _KILLED]
         if alive:
             with log.open("a", encoding="utf-8") as fh:
                 returncode = subprocess.run(
@@ -203,6 +204,11 @@ def run_module(
                 check=False,
             ).returncode
     status = _results(scratch)
+    if retest and (scratch / "mutants").is_dir():
+        # mutmut forgets the verdicts it did not re-run: the earlier kills still stand
+        for name, (s, source) in earlier.items():
+            if s in _KILLED and status.get(name, ("not checked",))[0] == "not checked":
+                status[name] = (s, source)
     counts: dict[str, int] = {}
     for s, _ in status.values():
         counts[s] = counts.get(s, 0) + 1
