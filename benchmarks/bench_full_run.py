@@ -133,8 +133,7 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
     """
     import hapsplan.city as city_mod
     from hapsplan.config import RunConfig
-    from hapsplan.optimize import ASDNSGA2
-    from hapsplan.runner import optimizer_settings
+    from hapsplan.optimize import ASDNSGA2, OptimizerSettings
     from hapsplan.scenario import Scenario
 
     config = RunConfig.model_validate({"optimizer": {"seed": seed, "generations": generations}})
@@ -159,7 +158,7 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
 
     city_mod.City.los_pairs = timed_los
     try:
-        opt = ASDNSGA2(objective, scenario.region, optimizer_settings(config), seed)
+        opt = ASDNSGA2(objective, scenario.region, OptimizerSettings.from_config(config), seed)
         t0 = time.perf_counter()
         state = opt.initialize()
         while state.generation < generations:

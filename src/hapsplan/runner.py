@@ -33,6 +33,7 @@ import numpy as np
 
 from hapsplan import __version__, export, report
 from hapsplan.config import RunConfig, is_synthetic_city, to_commented_toml
+from hapsplan.optimize import OptimizerSettings
 from hapsplan.rundir import (
     CHECKPOINT,
     CONFIG,
@@ -52,7 +53,6 @@ __all__ = [
     "HISTORY",
     "SUMMARY",
     "ProgressCallback",
-    "optimizer_settings",
     "run_experiment",
     "RunInterrupted",
     "default_run_dir",
@@ -100,35 +100,6 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
 def default_run_dir() -> Path:
     """``runs/<UTC timestamp>`` in the working directory."""
     return Path("runs") / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-
-
-def optimizer_settings(config: RunConfig):
-    """The :class:`hapsplan.optimize.OptimizerSettings` a configuration asks for."""
-    from dataclasses import replace
-
-    from hapsplan.optimize import OptimizerSettings
-
-    oc = config.optimizer
-    settings = OptimizerSettings.preset(oc.preset)
-    fields = {
-        "population": oc.population,
-        "generations": oc.generations,
-        "crossover_probability": oc.crossover_probability,
-        "mutation_probability": oc.mutation_probability,
-        "eta_crossover": oc.eta_crossover,
-        "eta_mutation": oc.eta_mutation,
-        "d_dec_threshold": oc.d_dec_threshold,
-        "d_obj_threshold": oc.d_obj_threshold,
-        "blx_alpha": oc.blx_alpha,
-        "mutation": oc.mutation,
-        "eliminate_duplicates": oc.eliminate_duplicates,
-        "count_step_prob": oc.count_step_prob,
-    }
-    changes = {k: v for k, v in fields.items() if v is not None}
-    changes["threshold_m"] = oc.threshold_m
-    changes["count_min"] = config.haps.count_min
-    changes["count_max"] = config.haps.count_max
-    return replace(settings, **changes)
 
 
 def run_experiment(
@@ -228,7 +199,7 @@ def run_experiment(
         # started now, from config.toml: their imports and scenario overlap the optimisation
         workers = start_figure_workers(run_dir, figure_processes)
 
-    settings = optimizer_settings(config)
+    settings = OptimizerSettings.from_config(config)
     spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
 
     metric_objective = scenario.objective(config.optimizer.metric)

@@ -241,7 +241,6 @@ def test_presets_and_settings_round_trip():
 
 def test_settings_from_a_run_configuration() -> None:
     from hapsplan.config import RunConfig
-    from hapsplan.runner import optimizer_settings
 
     config = RunConfig.model_validate(
         {
@@ -256,6 +255,12 @@ def test_settings_from_a_run_configuration() -> None:
     )
     assert s.generations == RunConfig().optimizer.generations
     assert s == dataclasses_replace(expected, generations=s.generations)
-    # the run and the comparison read a configuration the same way
-    assert s == optimizer_settings(config)
-    assert OptimizerSettings.from_config(RunConfig()) == optimizer_settings(RunConfig())
+    # an empty configuration gives the paper preset with the configured threshold and counts
+    assert OptimizerSettings.from_config(RunConfig()) == OptimizerSettings.preset(
+        "paper",
+        generations=RunConfig().optimizer.generations,
+        population=RunConfig().optimizer.population,
+        threshold_m=RunConfig().optimizer.threshold_m,
+        count_min=RunConfig().haps.count_min,
+        count_max=RunConfig().haps.count_max,
+    )
