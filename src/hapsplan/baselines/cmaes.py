@@ -7,10 +7,8 @@ import warnings
 
 import numpy as np
 
-from hapsplan.baselines.base import BaselineResult
-from hapsplan.baselines.per_count import CountEvaluator, initial_vectors, run_per_count
-from hapsplan.optimize import Objective, OptimizerSettings
-from hapsplan.region import HapsRegion
+from hapsplan.baselines.per_count import CountEvaluator, initial_vectors, per_count_method
+from hapsplan.optimize import OptimizerSettings
 
 __all__ = ["CMA_SIGMA0", "cma_es"]
 
@@ -56,14 +54,12 @@ def _cma_count(
                 es.tell(list(x), list(evaluator.standin(f1)))
 
 
-def cma_es(
-    objective: Objective,
-    region: HapsRegion,
-    settings: OptimizerSettings | None = None,
-    seed: int = 0,
-    budget: int | None = None,
-) -> BaselineResult:
-    """Hansen's CMA-ES (``cma`` 4), one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
+cma_es = per_count_method(
+    "cma_es",
+    "cma_es",
+    _cma_count,
+    summary="""
+    Hansen's CMA-ES (``cma`` 4), one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
 
     ``cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0, 1]})`` with the package's default
     population ``4 + floor(3 ln(3 N))`` and its default stopping rules, on the ``3 N``
@@ -73,21 +69,6 @@ def cma_es(
     budget is spent it restarts from a new ``x0`` (independent restarts, same population).
     Normal draws come from a :class:`numpy.random.Generator` seeded per count, never from
     numpy's global state. The budget is split evenly over the counts; the elite is the
-    fewest HAPS meeting ``tau``, then the lowest ``f1``.
-
-    Parameters
-    ----------
-    objective : Objective
-    region : HapsRegion
-    settings : OptimizerSettings, optional
-        Counts and ``tau`` (default: paper preset); ``N_pop`` is not used.
-    seed : int
-        Each count's run gets :func:`~hapsplan.baselines.per_count.count_seed` of it.
-    budget : int, optional
-        Unique evaluations (default :func:`~hapsplan.baselines.base.default_budget`).
-
-    Returns
-    -------
-    BaselineResult
-    """
-    return run_per_count("cma_es", _cma_count, objective, region, settings, seed, budget)
+    fewest HAPS meeting ``tau``, then the lowest ``f1``.""",
+    settings_doc="Counts and ``tau`` (default: paper preset); ``N_pop`` is not used.",
+)

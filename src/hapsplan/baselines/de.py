@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from hapsplan.baselines.base import BaselineResult
 from hapsplan.baselines.per_count import (
     CountEvaluator,
     feasible_sampling,
-    run_per_count,
+    per_count_method,
     run_pymoo_count,
 )
-from hapsplan.optimize import Objective, OptimizerSettings
-from hapsplan.region import HapsRegion
+from hapsplan.optimize import OptimizerSettings
 
 __all__ = ["DE_CR", "DE_F", "DE_VARIANT", "differential_evolution"]
 
@@ -39,14 +37,12 @@ def _de_count(
     run_pymoo_count(algorithm, evaluator, n_var, evaluations, seed)
 
 
-def differential_evolution(
-    objective: Objective,
-    region: HapsRegion,
-    settings: OptimizerSettings | None = None,
-    seed: int = 0,
-    budget: int | None = None,
-) -> BaselineResult:
-    """pymoo 0.6.2's differential evolution, one run per HAPS count (``docs/algorithm.md`` 8.2).
+differential_evolution = per_count_method(
+    "de",
+    "differential_evolution",
+    _de_count,
+    summary="""
+    pymoo 0.6.2's differential evolution, one run per HAPS count (``docs/algorithm.md`` 8.2).
 
     ``DE(pop_size=N_pop, variant="DE/rand/1/bin", F=0.5, CR=0.9)`` (Storn and Price, J.
     Global Optim. 11, 1997; pymoo adds polynomial mutation with probability 0.1 after the
@@ -56,21 +52,6 @@ def differential_evolution(
     (:mod:`hapsplan.baselines.per_count`). The budget is split evenly over the counts; the
     elite is the fewest HAPS meeting ``tau``, then the lowest ``f1``. The population is at
     least 4 (three distinct partners per target vector); a count whose share is smaller
-    spends it on the first vectors of the initial population.
-
-    Parameters
-    ----------
-    objective : Objective
-    region : HapsRegion
-    settings : OptimizerSettings, optional
-        Counts, ``tau`` and ``N_pop`` (default: paper preset).
-    seed : int
-        Each count's run gets :func:`~hapsplan.baselines.per_count.count_seed` of it.
-    budget : int, optional
-        Unique evaluations (default :func:`~hapsplan.baselines.base.default_budget`).
-
-    Returns
-    -------
-    BaselineResult
-    """
-    return run_per_count("de", _de_count, objective, region, settings, seed, budget)
+    spends it on the first vectors of the initial population.""",
+    settings_doc="Counts, ``tau`` and ``N_pop`` (default: paper preset).",
+)

@@ -25,11 +25,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import BaselineResult, resolve_budget
+from hapsplan.baselines.base import BaselineResult, BudgetedMethod, resolve_budget
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
-__all__ = ["count_seed", "decode_box", "encode_box", "run_per_count", "split_budget"]
+__all__ = [
+    "count_seed",
+    "decode_box",
+    "encode_box",
+    "per_count_method",
+    "run_per_count",
+    "split_budget",
+]
 
 #: What a pymoo or cma run is told for a non-finite objective (they need finite numbers).
 INF_STANDIN = 1e30
@@ -166,6 +173,65 @@ def run_per_count(
                 f"not its share of {share}"
             )
     return archive.result(name, int(seed), s, time.perf_counter() - t0)
+
+
+#: The Parameters and Returns of every per-count method's docstring (``{settings}``: what it
+#: takes from the settings).
+_METHOD_DOC_TAIL = """
+
+    Parameters
+    ----------
+    objective : Objective
+    region : HapsRegion
+    settings : OptimizerSettings, optional
+        {settings}
+    seed : int
+        Each count's run gets :func:`~hapsplan.baselines.per_count.count_seed` of it.
+    budget : int, optional
+        Unique evaluations (default :func:`~hapsplan.baselines.base.default_budget`).
+
+    Returns
+    -------
+    BaselineResult
+    """
+
+
+def per_count_method(
+    name: str, function_name: str, run_count: CountRun, summary: str, settings_doc: str
+) -> BudgetedMethod:
+    """The :class:`~hapsplan.baselines.base.BudgetedMethod` that is ``run_count`` once per count.
+
+    Parameters
+    ----------
+    name : str
+        Method key of its results (also seeds each count's run, :func:`count_seed`).
+    function_name : str
+        Its ``__name__`` (the public name in the calling module).
+    run_count : callable
+        As in :func:`run_per_count`.
+    summary : str
+        The docstring before its Parameters section (leading and trailing blanks dropped).
+    settings_doc : str
+        What it takes from ``settings``, one line of its Parameters section.
+
+    Returns
+    -------
+    BudgetedMethod
+    """
+
+    def method(
+        objective: Objective,
+        region: HapsRegion,
+        settings: OptimizerSettings | None = None,
+        seed: int = 0,
+        budget: int | None = None,
+    ) -> BaselineResult:
+        return run_per_count(name, run_count, objective, region, settings, seed, budget)
+
+    method.__name__ = method.__qualname__ = function_name
+    method.__module__ = run_count.__module__
+    method.__doc__ = summary.strip() + _METHOD_DOC_TAIL.format(settings=settings_doc)
+    return method
 
 
 def initial_vectors(

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from hapsplan.baselines.base import BaselineResult
 from hapsplan.baselines.per_count import (
     CountEvaluator,
     feasible_sampling,
-    run_per_count,
+    per_count_method,
     run_pymoo_count,
 )
-from hapsplan.optimize import Objective, OptimizerSettings
-from hapsplan.region import HapsRegion
+from hapsplan.optimize import OptimizerSettings
 
 __all__ = ["pso"]
 
@@ -31,14 +29,12 @@ def _pso_count(
     run_pymoo_count(algorithm, evaluator, n_var, evaluations, seed)
 
 
-def pso(
-    objective: Objective,
-    region: HapsRegion,
-    settings: OptimizerSettings | None = None,
-    seed: int = 0,
-    budget: int | None = None,
-) -> BaselineResult:
-    """pymoo 0.6.2's particle swarm, one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
+pso = per_count_method(
+    "pso",
+    "pso",
+    _pso_count,
+    summary="""
+    pymoo 0.6.2's particle swarm, one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
 
     ``PSO(pop_size=N_pop)`` with pymoo's defaults (inertia ``w = 0.9``, ``c1 = c2 = 2``,
     adapted during the run from the swarm's evolutionary state as in Zhan et al.'s adaptive
@@ -46,21 +42,6 @@ def pso(
     perturbed by polynomial mutation) on the ``3 N`` box-normalised coordinates of ``N`` HAPS,
     the swarm drawn uniformly from the feasible set, every particle evaluated at its projection
     onto the feasible set (:mod:`hapsplan.baselines.per_count`). The budget is split evenly
-    over the counts; the elite is the fewest HAPS meeting ``tau``, then the lowest ``f1``.
-
-    Parameters
-    ----------
-    objective : Objective
-    region : HapsRegion
-    settings : OptimizerSettings, optional
-        Counts, ``tau`` and ``N_pop`` (the swarm size; default: paper preset).
-    seed : int
-        Each count's run gets :func:`~hapsplan.baselines.per_count.count_seed` of it.
-    budget : int, optional
-        Unique evaluations (default :func:`~hapsplan.baselines.base.default_budget`).
-
-    Returns
-    -------
-    BaselineResult
-    """
-    return run_per_count("pso", _pso_count, objective, region, settings, seed, budget)
+    over the counts; the elite is the fewest HAPS meeting ``tau``, then the lowest ``f1``.""",
+    settings_doc="Counts, ``tau`` and ``N_pop`` (the swarm size; default: paper preset).",
+)
