@@ -110,6 +110,38 @@ def resolve_budget(budget: int | None, settings: OptimizerSettings) -> int:
     return value
 
 
+def resolve_run(
+    settings: OptimizerSettings | None, budget: int | None, *, full_population: bool = False
+) -> tuple[OptimizerSettings, int]:
+    """The settings and the budget of one run of a budgeted method.
+
+    Parameters
+    ----------
+    settings : OptimizerSettings or None
+        None: ``OptimizerSettings.preset("paper")``.
+    budget : int or None
+        None: :func:`default_budget` of the settings.
+    full_population : bool
+        Also refuse a budget below one population ``N_pop`` (a method that spends whole
+        populations).
+
+    Returns
+    -------
+    settings : OptimizerSettings
+    budget : int
+
+    Raises
+    ------
+    ValueError
+        If the budget is below 1 (or below ``N_pop`` with ``full_population``).
+    """
+    s = settings if settings is not None else OptimizerSettings.preset("paper")
+    value = resolve_budget(budget, s)
+    if full_population and value < s.population:
+        raise ValueError(f"a budget of {value} is below one population ({s.population})")
+    return s, value
+
+
 def check_batch_size(batch_size: int) -> int:
     if int(batch_size) < 1:
         raise ValueError("batch_size must be at least 1")

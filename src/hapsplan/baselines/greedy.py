@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from hapsplan.baselines.archive import EvaluationArchive, evaluate_in_batches
-from hapsplan.baselines.base import DEFAULT_BATCH, BaselineResult, check_batch_size, resolve_budget
+from hapsplan.baselines.base import DEFAULT_BATCH, BaselineResult, check_batch_size, resolve_run
 from hapsplan.baselines.grid import cone_grid
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
@@ -56,8 +56,7 @@ def greedy_add_one(
     -------
     BaselineResult
     """
-    s = settings if settings is not None else OptimizerSettings.preset("paper")
-    budget = resolve_budget(budget, s)
+    s, budget = resolve_run(settings, budget)
     batch_size = check_batch_size(batch_size)
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)

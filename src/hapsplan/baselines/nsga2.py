@@ -11,7 +11,7 @@ from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import BaselineResult, resolve_budget
+from hapsplan.baselines.base import BaselineResult, resolve_run
 from hapsplan.baselines.latent import (
     LatentSlotProblem,
     LatentSlotRepair,
@@ -74,10 +74,7 @@ def pymoo_nsga2(
     -------
     BaselineResult
     """
-    s = settings if settings is not None else OptimizerSettings.preset("paper")
-    budget = resolve_budget(budget, s)
-    if budget < s.population:
-        raise ValueError(f"a budget of {budget} is below one population ({s.population})")
+    s, budget = resolve_run(settings, budget, full_population=True)
     if duplicates == "decoded":
         elimination = DefaultDuplicateElimination(
             func=lambda pop: canonical_latent(pop.get("X"), s)

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import BaselineResult, BudgetedMethod, resolve_budget
+from hapsplan.baselines.base import BaselineResult, BudgetedMethod, resolve_run
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
@@ -158,8 +158,7 @@ def run_per_count(
     -------
     BaselineResult
     """
-    s = settings if settings is not None else OptimizerSettings.preset("paper")
-    budget = resolve_budget(budget, s)
+    s, budget = resolve_run(settings, budget)
     t0 = time.perf_counter()
     archive = EvaluationArchive(objective, s.count_max, budget)
     for n, share in split_budget(budget, s.count_min, s.count_max).items():

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import BaselineResult, resolve_budget
+from hapsplan.baselines.base import BaselineResult, resolve_run
 from hapsplan.optimize import ASDNSGA2, Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
@@ -42,10 +42,7 @@ def asdnsga2(
     -------
     BaselineResult
     """
-    s = settings if settings is not None else OptimizerSettings.preset("paper")
-    budget = resolve_budget(budget, s)
-    if budget < s.population:
-        raise ValueError(f"a budget of {budget} is below one population ({s.population})")
+    s, budget = resolve_run(settings, budget, full_population=True)
     generations = (budget - s.population) // s.population
     s = replace(s, generations=generations)
     t0 = time.perf_counter()

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import DEFAULT_BATCH, BaselineResult, check_batch_size, resolve_budget
+from hapsplan.baselines.base import DEFAULT_BATCH, BaselineResult, check_batch_size, resolve_run
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
@@ -43,8 +43,7 @@ def random_search(
     -------
     BaselineResult
     """
-    s = settings if settings is not None else OptimizerSettings.preset("paper")
-    budget = resolve_budget(budget, s)
+    s, budget = resolve_run(settings, budget)
     batch_size = check_batch_size(batch_size)
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
