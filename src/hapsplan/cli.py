@@ -14,13 +14,16 @@ import argparse
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 from hapsplan import __version__
 from hapsplan._format import number_text
 from hapsplan.config import RunConfig, load_config, parse_config, to_commented_toml
 from hapsplan.validate import check_haps_in_region, position_problem
+
+_T = TypeVar("_T")
 
 EXIT_BAD_INPUT = 2
 _n = number_text  # every number printed goes through it: no "-0.0", inf "unbounded"
@@ -431,22 +434,33 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    from hapsplan import sweep  # Dask and matplotlib: imported when the command runs
+def _resumable(
+    command: str, path: Path, execute: Callable[..., _T], args: argparse.Namespace
+) -> _T | None:
+    """``execute(path, ...)`` with the scheduler options of ``args``; None after Ctrl-C.
 
+    On an interrupt it prints how to continue (``hapsplan COMMAND --resume PATH``, with the
+    same ``--out``) instead of a traceback; the caller then exits 130.
+    """
     try:
-        rows = sweep.execute_sweep(
-            args.sweep_file,
+        return execute(
+            path,
             scheduler=args.scheduler,
             workers=args.workers,
             out=args.out,
             resume=args.resume,
         )
     except KeyboardInterrupt:
-        again = f"hapsplan sweep --resume {args.sweep_file}" + (
-            f" --out {args.out}" if args.out else ""
-        )
-        print(f"hapsplan: sweep interrupted; continue with '{again}'", file=sys.stderr)
+        again = f"hapsplan {command} --resume {path}" + (f" --out {args.out}" if args.out else "")
+        print(f"hapsplan: {command} interrupted; continue with '{again}'", file=sys.stderr)
+        return None
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from hapsplan import sweep  # Dask and matplotlib: imported when the command runs
+
+    rows = _resumable("sweep", args.sweep_file, sweep.execute_sweep, args)
+    if rows is None:
         return 130
     return 1 if any(row["status"] == "failed" for row in rows.values()) else 0
 
@@ -454,19 +468,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_study(args: argparse.Namespace) -> int:
     from hapsplan import study  # Dask, pymoo and matplotlib: imported when the command runs
 
-    try:
-        outcome = study.execute_study(
-            args.study_file,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            out=args.out,
-            resume=args.resume,
-        )
-    except KeyboardInterrupt:
-        again = f"hapsplan study --resume {args.study_file}" + (
-            f" --out {args.out}" if args.out else ""
-        )
-        print(f"hapsplan: study interrupted; continue with '{again}'", file=sys.stderr)
+    outcome = _resumable("study", args.study_file, study.execute_study, args)
+    if outcome is None:
         return 130
     for city, fewest in outcome["fewest"].items():
         print(f"{city}: " + ("no HAPS count" if fewest is None else f"{fewest} HAPS") + " meet tau")
