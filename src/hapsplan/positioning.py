@@ -532,20 +532,12 @@ def solve_ml_multistart(
 
     Parameters
     ----------
-    rho_m : (T, R, L) float
-        Pseudoranges [m].
-    sources_m : (R, L, 3) float
-        Source positions [m].
-    model_index : (R, L) int
-        Row of ``table`` of each link, ``-1`` for unused links.
-    table : LinkModelTable
-        The error models.
+    rho_m, sources_m, model_index, table
+        As in :func:`solve_ml`.
     start_m : (R, 3) or (T, R, 3) float
         Where the least-squares starts begin [m].
-    system_index : (R, L) int, optional
-        System (clock) of each link (default: one clock).
-    iterations : int
-        EM iterations per start.
+    system_index, iterations
+        As in :func:`solve_ml`.
     wls_solution : (position, clock), optional
         The mean-corrected WLS solution if already computed (:func:`solve_wls`).
 
