@@ -577,10 +577,8 @@ class Scenario:
 
         Parameters
         ----------
-        haps_enu_m : (C, K, 3) float
-            HAPS positions in the region ENU frame [m]; ``K`` may be 0.
-        active : (C, K) bool, optional
-            Which slots hold a HAPS (default: all).
+        haps_enu_m, active
+            As in :meth:`crlb_batch_m`.
 
         Returns
         -------
