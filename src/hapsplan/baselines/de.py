@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-from hapsplan.baselines.per_count import (
-    CountEvaluator,
-    feasible_sampling,
-    per_count_method,
-    run_pymoo_count,
-)
+from typing import Any
+
+from hapsplan.baselines.per_count import per_count_method, pymoo_count_run
 from hapsplan.optimize import OptimizerSettings
 
 __all__ = ["DE_CR", "DE_F", "DE_VARIANT", "differential_evolution"]
@@ -18,29 +15,22 @@ DE_F = 0.5
 DE_CR = 0.9
 
 
-def _de_count(
-    evaluator: CountEvaluator,
-    n_var: int,
-    evaluations: int,
-    seed: int,
-    settings: OptimizerSettings,
-) -> None:
+def _de_algorithm(settings: OptimizerSettings, evaluations: int, sampling: Any) -> Any:
     from pymoo.algorithms.soo.nonconvex.de import DE
 
-    algorithm = DE(
+    return DE(
         pop_size=max(4, min(settings.population, evaluations)),
-        sampling=feasible_sampling(evaluator.region, evaluator.count),
+        sampling=sampling,
         variant=DE_VARIANT,
         F=DE_F,
         CR=DE_CR,
     )
-    run_pymoo_count(algorithm, evaluator, n_var, evaluations, seed)
 
 
 differential_evolution = per_count_method(
     "de",
     "differential_evolution",
-    _de_count,
+    pymoo_count_run(_de_algorithm),
     summary="""
     pymoo 0.6.2's differential evolution, one run per HAPS count (``docs/algorithm.md`` 8.2).
 

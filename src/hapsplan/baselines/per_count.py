@@ -34,6 +34,7 @@ __all__ = [
     "decode_box",
     "encode_box",
     "per_count_method",
+    "pymoo_count_run",
     "run_per_count",
     "split_budget",
 ]
@@ -284,6 +285,37 @@ def run_pymoo_count(
         algorithm.evaluator.eval(problem, infills, algorithm=algorithm)
         spent += len(infills)
         algorithm.tell(infills=infills)
+
+
+def pymoo_count_run(make_algorithm: Callable[[OptimizerSettings, int, Any], Any]) -> CountRun:
+    """The :data:`CountRun` of a single-objective pymoo algorithm.
+
+    Parameters
+    ----------
+    make_algorithm : callable
+        ``make_algorithm(settings, evaluations, sampling)``: the algorithm, not yet set up,
+        for a count's share of ``evaluations`` rows, drawing its initial population with
+        ``sampling`` (:func:`feasible_sampling` of the count).
+
+    Returns
+    -------
+    CountRun
+        Builds the algorithm and drives it with :func:`run_pymoo_count`.
+    """
+
+    def run(
+        evaluator: CountEvaluator,
+        n_var: int,
+        evaluations: int,
+        seed: int,
+        settings: OptimizerSettings,
+    ) -> None:
+        sampling = feasible_sampling(evaluator.region, evaluator.count)
+        algorithm = make_algorithm(settings, evaluations, sampling)
+        run_pymoo_count(algorithm, evaluator, n_var, evaluations, seed)
+
+    run.__module__ = make_algorithm.__module__
+    return run
 
 
 def feasible_sampling(region: HapsRegion, count: int) -> Any:

@@ -2,37 +2,24 @@
 
 from __future__ import annotations
 
-from hapsplan.baselines.per_count import (
-    CountEvaluator,
-    feasible_sampling,
-    per_count_method,
-    run_pymoo_count,
-)
+from typing import Any
+
+from hapsplan.baselines.per_count import per_count_method, pymoo_count_run
 from hapsplan.optimize import OptimizerSettings
 
 __all__ = ["pso"]
 
 
-def _pso_count(
-    evaluator: CountEvaluator,
-    n_var: int,
-    evaluations: int,
-    seed: int,
-    settings: OptimizerSettings,
-) -> None:
+def _pso_algorithm(settings: OptimizerSettings, evaluations: int, sampling: Any) -> Any:
     from pymoo.algorithms.soo.nonconvex.pso import PSO
 
-    algorithm = PSO(
-        pop_size=min(settings.population, evaluations),
-        sampling=feasible_sampling(evaluator.region, evaluator.count),
-    )
-    run_pymoo_count(algorithm, evaluator, n_var, evaluations, seed)
+    return PSO(pop_size=min(settings.population, evaluations), sampling=sampling)
 
 
 pso = per_count_method(
     "pso",
     "pso",
-    _pso_count,
+    pymoo_count_run(_pso_algorithm),
     summary="""
     pymoo 0.6.2's particle swarm, one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
 
