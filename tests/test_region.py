@@ -347,3 +347,64 @@ def test_sample_of_no_points_and_a_negative_count():
     with pytest.raises(ValueError) as info:
         region.sample(np.random.default_rng(0), -1)
     assert str(info.value) == "n must be non-negative"
+
+
+def test_refusals_at_the_limits_of_the_altitude_band_and_the_elevation():
+    """Equal band limits, a centre at the lower limit and a 90 deg mask are refused; a
+    half-degree mask is a valid region (paper eq. (2c) needs only 0 < theta_min < 90 deg)."""
+    band = "need center height < alt_min_m < alt_max_m"
+    elevation = "min_elevation_deg must lie strictly between 0 and 90"
+    cases = [
+        ({"alt_min_m": 20_000.0, "alt_max_m": 20_000.0}, [40.0, -74.0, 0.0], band),
+        ({"alt_min_m": 18_000.0}, [40.0, -74.0, 18_000.0], band),
+        ({"min_elevation_deg": 0.0}, [40.0, -74.0, 0.0], elevation),
+        ({"min_elevation_deg": 90.0}, [40.0, -74.0, 0.0], elevation),
+        ({"min_elevation_deg": 90.5}, [40.0, -74.0, 0.0], elevation),
+    ]
+    for kwargs, center, message in cases:
+        with pytest.raises(ValueError) as info:
+            HapsRegion(center, **kwargs)
+        assert str(info.value) == message
+    low = HapsRegion([40.0, -74.0, 0.0], min_elevation_deg=0.5)
+    assert low.elevation_deg(low.edge_point_enu_m(0.0, 20_000.0)) == pytest.approx(0.5, abs=1e-9)
+    HapsRegion([40.0, -74.0, 17_999.0])  # a centre just below the band
+
+
+def test_contains_default_tolerance_is_one_millimetre(region):
+    """Straight above p_c the ENU up coordinate is the geodetic height (theory §7)."""
+    hc = WALL_STREET[2]
+    top = 22_000.0 - hc
+    assert region.contains(np.array([0.0, 0.0, top + 0.5e-3])).item()
+    assert not region.contains(np.array([0.0, 0.0, top + 0.5])).item()
+    assert region.contains(np.array([0.0, 0.0, top + 0.5]), tol_m=1.0).item()
+
+
+def test_projection_of_integer_queries_and_of_feasible_batches_keeps_floats_and_shape(region):
+    q_int = np.array([[110_000, 0, 5_000], [0, 0, 30_000]])
+    p = region.project(q_int)
+    assert p.dtype == np.float64
+    np.testing.assert_array_equal(p, region.project(q_int.astype(float)))
+    assert abs(region.elevation_deg(p[0]) - 10.0) < 1e-9  # onto the cone face, not truncated
+    inside = region.sample(np.random.default_rng(4), 12).reshape(3, 4, 3)
+    np.testing.assert_array_equal(region.project(inside), inside)
+    assert region.project(np.array([0, 0, 20_000])).dtype == np.float64
+
+
+def test_sampler_over_several_rounds_of_a_thin_steep_region():
+    """A 0.1 m altitude band under an 80 deg mask fills only ~10 % of its box, so rejection
+    sampling needs several rounds; every point must lie in the band exactly (no tolerance),
+    all ``n`` are returned, and the altitude is uniform over the band (the cone widens by
+    only 2e-5 of its radius across 0.1 m)."""
+    thin = HapsRegion([40.0, -74.0, 0.0], 20_000.0, 20_000.1, 80.0)
+    lo, hi = thin.box_enu_m
+    box = lo + np.random.default_rng(9).random((20_000, 3)) * (hi - lo)
+    assert np.mean(thin.contains(box, tol_m=0.0)) < 0.3  # one round cannot give n points
+    pts = thin.sample(np.random.default_rng(3), 5_000)
+    assert pts.shape == (5_000, 3)
+    assert len(np.unique(pts, axis=0)) == 5_000
+    assert thin.contains(pts, tol_m=0.0).all()
+    h = thin.altitude_m(pts)
+    assert h.min() >= 20_000.0 and h.max() <= 20_000.1
+    # uniform on [0, 0.1] m: mean 0.05, standard error 0.1 / sqrt(12 n)
+    assert abs(np.mean(h - 20_000.0) - 0.05) < 4 * 0.1 / np.sqrt(12 * 5_000)
+    assert np.all(thin.elevation_deg(pts) >= 80.0 - 1e-9)

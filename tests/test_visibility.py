@@ -400,3 +400,171 @@ def test_bad_point_arrays_are_named_in_the_refusal():
             np.zeros((2, 3)), np.zeros((3, 3)), city.footprints_enu_m, [0.0], [1.0]
         )
     assert str(info.value) == "rx_enu_m (2, 3) and src_enu_m (3, 3) must match"
+
+
+# ------------------------------------------------------------------ engine arguments
+
+
+def _cube_mesh(lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 12 triangles of the cube [lo, hi]^3."""
+    v = np.array([[x, y, z] for x in (lo, hi) for y in (lo, hi) for z in (lo, hi)], dtype=float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    f = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    return v, f
+
+
+def test_engine_thread_count_triangle_count_and_refusal_sentences():
+    v, f = _cube_mesh(0.0, 10.0)
+    assert OcclusionEngine(v, f, n_threads=3).n_threads == 3
+    assert OcclusionEngine(v, f, n_threads=0).n_threads == 1  # at least one thread
+    assert OcclusionEngine(v, f).n_threads == vis.DEFAULT_THREADS
+    assert OcclusionEngine(v, f).n_triangles == 12
+    with pytest.raises(ValueError) as info:
+        OcclusionEngine(np.array([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]]), [[0, 1, 2]])
+    assert str(info.value) == "occlusion mesh has non-finite vertex coordinates"
+    with pytest.raises(ValueError) as info:
+        OcclusionEngine(np.eye(3), [[0, 1, 3]])
+    assert str(info.value) == "occlusion mesh has face indices outside the vertex array"
+
+
+@pytest.mark.parametrize("n_threads", [None, 1, 2])
+def test_occluded_honours_the_segment_length_on_every_path(n_threads):
+    """Rays along +x towards the cube [0, 10]^3 from x = -5: a segment of 4 m stops 1 m short
+    of the face, one of 6 m reaches 1 m into it, a half-line (inf) hits it; rays at y = 20
+    miss. The batch is large enough (PARALLEL_MIN_RAYS) for the threaded path."""
+    eng = OcclusionEngine(*_cube_mesh(0.0, 10.0), n_threads=2)
+    n = vis.PARALLEL_MIN_RAYS + 4
+    kind = np.arange(n) % 4
+    origins = np.zeros((n, 3))
+    origins[:, 0] = -5.0
+    origins[:, 1] = np.where(kind == 3, 20.0, 5.0)
+    origins[:, 2] = 5.0
+    u = np.tile([1.0, 0.0, 0.0], (n, 1))
+    length = np.choose(kind, [4.0, 6.0, np.inf, np.inf])
+    got = eng.occluded(origins, u, length, n_threads=n_threads)
+    assert got.dtype == np.bool_
+    np.testing.assert_array_equal(got, (kind == 1) | (kind == 2))
+    empty = eng.occluded(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    assert empty.shape == (0,) and empty.dtype == np.bool_
+    bare = OcclusionEngine(np.zeros((0, 3)), np.zeros((0, 3), dtype=int))
+    none = bare.occluded(origins[:3], u[:3], length[:3])
+    assert none.dtype == np.bool_ and not none.any()
+
+
+def test_los_pairs_threaded_path_returns_booleans():
+    city = city_of([box(0.0, -20.0, 10.0, 20.0)], [15.0])
+    n = vis.PARALLEL_MIN_RAYS + 2
+    rx = np.tile([-5.0, 0.0, 1.5], (n, 1))
+    src = np.where((np.arange(n) % 2 == 0)[:, None], [[30.0, 0.0, 1.5]], [[-5.0, 0.0, 40.0]])
+    los = vis.los_pairs(city.engine, rx, src, n_threads=2)
+    assert los.dtype == np.bool_
+    np.testing.assert_array_equal(los, np.arange(n) % 2 == 1)
+
+
+# ------------------------------------------------------------------ erosion
+
+
+def test_graze_shrunk_prisms_by_one_metre_drops_thin_and_low_parts():
+    """A 10 m square eroded by 1 m is 8 m wide (64 m^2) and 1 m lower; a 2.5 m square keeps
+    a 0.5 m one (0.25 m^2); a 1 m tall prism is gone (roof at its base), a 1.5 m one is 0.5 m
+    tall; with zero tolerance the prisms come back unchanged."""
+    fps = [box(0, 0, 10, 10), box(20, 0, 22.5, 2.5), box(40, 0, 50, 10), box(60, 0, 70, 10)]
+    base = [0.0, 0.0, 3.0, 0.0]
+    heights = [5.0, 5.0, 1.0, 1.5]
+    out, b, h = graze_shrunk_prisms(fps, base, heights, 1.0)
+    np.testing.assert_allclose([p.area for p in out], [64.0, 0.25, 64.0], rtol=1e-12)
+    np.testing.assert_allclose(h, [4.0, 4.0, 0.5])
+    np.testing.assert_array_equal(b, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(out[2].bounds, (61.0, 1.0, 69.0, 9.0))
+    same, b0, h0 = graze_shrunk_prisms(fps, base, heights, 0.0)
+    assert len(same) == 4 and all(p.equals(q) for p, q in zip(same, fps, strict=True))
+    np.testing.assert_array_equal(b0, base)
+    np.testing.assert_array_equal(h0, heights)
+
+
+# ------------------------------------------------------------------ exact oracle, exact cases
+
+
+def _oracle(rx, src, fps, base, heights, **kw):
+    return segment_blocked_by_prisms_exact(
+        np.asarray(rx, dtype=float), np.asarray(src, dtype=float), fps, base, heights, **kw
+    )
+
+
+def test_oracle_uses_the_graze_tolerance_it_is_given():
+    """A street-level segment 5 mm inside the south wall of [0, 10]^2: blocked by the
+    un-eroded prism, free once the prism is eroded by 1 cm (the default)."""
+    fps, base, heights = [box(0.0, 0.0, 10.0, 10.0)], [0.0], [10.0]
+    rx, src = [[-5.0, 0.005, 5.0]], [[15.0, 0.005, 5.0]]
+    assert _oracle(rx, src, fps, base, heights, graze_tolerance_m=0.0).item()
+    assert not _oracle(rx, src, fps, base, heights).item()
+
+
+def test_oracle_roof_crossing_number_on_hand_built_footprints():
+    """Vertical segments from 30 m down to 5 m through the roof plane (10 m) of hand-built
+    footprints, inside and outside, checked against shapely's point-in-polygon and Embree.
+
+    * left of a square: the crossing ray to +x meets two edges (even: outside);
+    * a pentagon whose vertex (12, 5) lies on the crossing ray from (5, 5) (counted once);
+    * a triangle with edges of exactly unit height (dy = 1)."""
+    shapes = {
+        "square": (box(0.0, 0.0, 10.0, 10.0), [(-5.0, 5.0), (5.0, 5.0), (15.0, 5.0)]),
+        "pentagon": (
+            Polygon([(0, 0), (10, 0), (12, 5), (10, 10), (0, 10)]),
+            [(5.0, 5.0), (11.0, 5.0), (-3.0, 5.0), (13.0, 5.0)],
+        ),
+        "triangle": (
+            Polygon([(0, 0), (4, 0), (2, 1)]),
+            [(3.5, 0.5), (0.5, 0.5), (2.0, 0.5), (3.2, 0.5), (0.8, 0.5)],
+        ),
+    }
+    for name, (poly, xy) in shapes.items():
+        xy = np.array(xy)
+        rx = np.column_stack([xy, np.full(len(xy), 30.0)])
+        src = np.column_stack([xy, np.full(len(xy), 5.0)])
+        expected = shapely.contains_xy(poly, xy[:, 0], xy[:, 1])
+        assert expected.any() and not expected.all(), name
+        got = _oracle(rx, src, [poly], [0.0], [10.0], graze_tolerance_m=0.0)
+        np.testing.assert_array_equal(got, expected, err_msg=name)
+        if name != "triangle":  # the triangle is too thin for the default erosion to be moot
+            emb, ora = los_both(city_of([poly], [10.0]), rx, src)
+            np.testing.assert_array_equal(emb, ~expected, err_msg=name)
+            np.testing.assert_array_equal(ora, ~expected, err_msg=name)
+
+
+def test_oracle_unit_length_crossings_of_a_wall_and_of_a_roof():
+    """Segments of exactly 1 m (no start offset, no erosion): into a 1 m square through its
+    north wall (clockwise ring, the wall's 2-D cross product is exactly 1), and up through
+    the roof of a prism floating 2-2.5 m above the street (dz = +1)."""
+    cw = Polygon([(5, 0), (5, 1), (6, 1), (6, 0)])  # clockwise
+    exact = {"graze_tolerance_m": 0.0, "ray_start_offset_m": 0.0}
+    assert _oracle([[5.5, 1.5, 0.5]], [[5.5, 0.5, 0.5]], [cw], [0.0], [1.0], **exact).item()
+    assert not _oracle([[5.5, 1.5, 0.5]], [[5.5, 1.2, 0.5]], [cw], [0.0], [1.0], **exact).item()
+    up = _oracle([[5.5, 0.5, 1.8]], [[5.5, 0.5, 2.8]], [cw], [2.0], [0.5], **exact)
+    assert up.item()
+    assert not _oracle([[7.5, 0.5, 1.8]], [[7.5, 0.5, 2.8]], [cw], [2.0], [0.5], **exact).item()
+
+
+def test_oracle_counts_touching_as_blocked_without_erosion_or_offset():
+    """With no erosion and no start offset the oracle's intervals are closed (its docstring:
+    ``0 <= t <= 1``, ``base <= z <= top``): a segment that ends on a wall, starts on one,
+    runs along the roof or the base level, or starts / ends on the roof is blocked; the
+    default 1 mm start offset frees a receiver on a wall or a roof looking away (rule 1)."""
+    fps, base, heights = [box(0.0, 0.0, 10.0, 10.0)], [0.0], [10.0]
+    exact = {"graze_tolerance_m": 0.0, "ray_start_offset_m": 0.0}
+    touching = [
+        ((-5.0, 5.0, 5.0), (0.0, 5.0, 5.0)),  # ends on the west wall
+        ((0.0, 5.0, 5.0), (-5.0, 5.0, 5.0)),  # starts on it, looking away
+        ((-5.0, 5.0, 10.0), (15.0, 5.0, 10.0)),  # at roof height across the walls
+        ((-5.0, 5.0, 0.0), (15.0, 5.0, 0.0)),  # at base level across the walls
+        ((5.0, 5.0, 10.0), (5.0, 5.0, 20.0)),  # starts on the roof, going up
+        ((5.0, 5.0, 20.0), (5.0, 5.0, 10.0)),  # ends on the roof
+    ]
+    rx = np.array([r for r, _ in touching])
+    src = np.array([s for _, s in touching])
+    np.testing.assert_array_equal(_oracle(rx, src, fps, base, heights, **exact), True)
+    clear = _oracle(rx[[1, 4]], src[[1, 4]], fps, base, heights, graze_tolerance_m=0.0)
+    np.testing.assert_array_equal(clear, False)
+    # a hair above the roof and beside the wall: free
+    free = _oracle([[-5.0, 5.0, 10.001]], [[15.0, 5.0, 10.001]], fps, base, heights, **exact)
+    assert not free.item()
