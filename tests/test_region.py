@@ -408,3 +408,37 @@ def test_sampler_over_several_rounds_of_a_thin_steep_region():
     # uniform on [0, 0.1] m: mean 0.05, standard error 0.1 / sqrt(12 n)
     assert abs(np.mean(h - 20_000.0) - 0.05) < 4 * 0.1 / np.sqrt(12 * 5_000)
     assert np.all(thin.elevation_deg(pts) >= 80.0 - 1e-9)
+
+
+def test_projection_refines_the_lower_edge_when_only_the_far_shell_is_valid(region):
+    """Queries 2 km below and 100 m outside the lower edge curve: the ``h_min`` shell point
+    above them is outside the cone, the ``h_max`` one is inside but 4 km farther, and the
+    nearest point of S is on the edge curve, a few centimetres in azimuth from the query's
+    own (the edge is not a circle on the ellipsoid). Checked against an independent nearest
+    edge point: bisection edge ranges on a 1e-6 rad azimuth grid and a parabola through the
+    three grid points nearest to the minimum of the squared distance."""
+    az_deg = np.linspace(0.0, 360.0, 24, endpoint=False) + 7.5
+    edge = region.edge_point_enu_m(az_deg, 18_000.0)
+    radial = edge * np.array([1.0, 1.0, 0.0])
+    radial /= np.linalg.norm(radial, axis=1)[:, None]
+    q = edge + 100.0 * radial - np.array([0.0, 0.0, 2_000.0])
+    p = region.project(q)
+    k = np.arange(-200, 201)
+    az_q = np.arctan2(q[:, 0], q[:, 1])
+    grid = (az_q[:, None] + 1e-6 * k[None, :]).reshape(-1)
+    s, c = np.sin(np.radians(10.0)), np.cos(np.radians(10.0))
+
+    def ray(az):
+        return np.stack([c * np.sin(az), c * np.cos(az), np.full_like(az, s)], -1)
+
+    pts = _edge_range_bisection(WALL_STREET, grid, 18_000.0)[:, None] * ray(grid)
+    phi = np.sum((pts.reshape(len(q), len(k), 3) - q[:, None, :]) ** 2, axis=-1)
+    i = np.argmin(phi, axis=1)
+    assert np.all((i > 0) & (i < len(k) - 1))  # the minimum lies inside the grid
+    rows = np.arange(len(q))
+    f0, f1, f2 = phi[rows, i - 1], phi[rows, i], phi[rows, i + 1]
+    az_best = az_q + 1e-6 * (k[i] + 0.5 * (f0 - f2) / (f0 - 2.0 * f1 + f2))
+    nearest = _edge_range_bisection(WALL_STREET, az_best, 18_000.0)[:, None] * ray(az_best)
+    np.testing.assert_allclose(p, nearest, atol=2e-3)
+    shift = np.linalg.norm(nearest - region.edge_point_enu_m(np.degrees(az_q), 18_000.0), axis=1)
+    assert shift.max() > 0.02  # the query's own azimuth would be centimetres off

@@ -459,6 +459,15 @@ def test_los_pairs_threaded_path_returns_booleans():
     los = vis.los_pairs(city.engine, rx, src, n_threads=2)
     assert los.dtype == np.bool_
     np.testing.assert_array_equal(los, np.arange(n) % 2 == 1)
+    # a small batch with a source on the receiver (no segment left): still booleans
+    mixed = vis.los_pairs(city.engine, rx[:3], np.array([rx[0], src[0], src[1]]))
+    assert mixed.dtype == np.bool_
+    np.testing.assert_array_equal(mixed, [True, False, True])
+    # a single point may be given as a (3,) array
+    one = vis.los_pairs(city.engine, rx[0], src[0])
+    assert one.shape == (1,) and not one[0]
+    fps, h = city.footprints_enu_m, city.heights_m
+    assert segment_blocked_by_prisms_exact(rx[0], src[0], fps, city.base_m, h).tolist() == [True]
 
 
 # ------------------------------------------------------------------ erosion
@@ -506,7 +515,8 @@ def test_oracle_roof_crossing_number_on_hand_built_footprints():
 
     * left of a square: the crossing ray to +x meets two edges (even: outside);
     * a pentagon whose vertex (12, 5) lies on the crossing ray from (5, 5) (counted once);
-    * a triangle with edges of exactly unit height (dy = 1)."""
+    * a triangle with edges of exactly unit height (dy = 1);
+    * a U whose left prong's crossing ray meets three edges."""
     shapes = {
         "square": (box(0.0, 0.0, 10.0, 10.0), [(-5.0, 5.0), (5.0, 5.0), (15.0, 5.0)]),
         "pentagon": (
@@ -516,6 +526,11 @@ def test_oracle_roof_crossing_number_on_hand_built_footprints():
         "triangle": (
             Polygon([(0, 0), (4, 0), (2, 1)]),
             [(3.5, 0.5), (0.5, 0.5), (2.0, 0.5), (3.2, 0.5), (0.8, 0.5)],
+        ),
+        # a U open to the north: from the left prong the ray crosses three edges (odd)
+        "u_shape": (
+            Polygon([(0, 0), (10, 0), (10, 10), (6, 10), (6, 4), (4, 4), (4, 10), (0, 10)]),
+            [(2.0, 7.0), (5.0, 7.0), (8.0, 7.0), (5.0, 2.0), (-2.0, 7.0)],
         ),
     }
     for name, (poly, xy) in shapes.items():
@@ -540,9 +555,9 @@ def test_oracle_unit_length_crossings_of_a_wall_and_of_a_roof():
     exact = {"graze_tolerance_m": 0.0, "ray_start_offset_m": 0.0}
     assert _oracle([[5.5, 1.5, 0.5]], [[5.5, 0.5, 0.5]], [cw], [0.0], [1.0], **exact).item()
     assert not _oracle([[5.5, 1.5, 0.5]], [[5.5, 1.2, 0.5]], [cw], [0.0], [1.0], **exact).item()
-    up = _oracle([[5.5, 0.5, 1.8]], [[5.5, 0.5, 2.8]], [cw], [2.0], [0.5], **exact)
+    up = _oracle([[5.5, 0.5, 1.75]], [[5.5, 0.5, 2.75]], [cw], [2.0], [0.5], **exact)
     assert up.item()
-    assert not _oracle([[7.5, 0.5, 1.8]], [[7.5, 0.5, 2.8]], [cw], [2.0], [0.5], **exact).item()
+    assert not _oracle([[7.5, 0.5, 1.75]], [[7.5, 0.5, 2.75]], [cw], [2.0], [0.5], **exact).item()
 
 
 def test_oracle_counts_touching_as_blocked_without_erosion_or_offset():
@@ -565,6 +580,13 @@ def test_oracle_counts_touching_as_blocked_without_erosion_or_offset():
     np.testing.assert_array_equal(_oracle(rx, src, fps, base, heights, **exact), True)
     clear = _oracle(rx[[1, 4]], src[[1, 4]], fps, base, heights, graze_tolerance_m=0.0)
     np.testing.assert_array_equal(clear, False)
-    # a hair above the roof and beside the wall: free
+    # a hair above the roof: free; a source 0.5 mm in front of the wall: free (the segment
+    # ends at the source, it is not stretched by the start offset)
     free = _oracle([[-5.0, 5.0, 10.001]], [[15.0, 5.0, 10.001]], fps, base, heights, **exact)
     assert not free.item()
+    near = _oracle([[-5.0, 5.0, 5.0]], [[-0.5e-3, 5.0, 5.0]], fps, base, heights, **exact)
+    assert not near.item()
+    near = _oracle(
+        [[-5.0, 5.0, 5.0]], [[-0.5e-3, 5.0, 5.0]], fps, base, heights, graze_tolerance_m=0.0
+    )
+    assert not near.item()
