@@ -463,6 +463,13 @@ def test_los_pairs_threaded_path_returns_booleans():
     mixed = vis.los_pairs(city.engine, rx[:3], np.array([rx[0], src[0], src[1]]))
     assert mixed.dtype == np.bool_
     np.testing.assert_array_equal(mixed, [True, False, True])
+    # integer coordinates are metres like any others
+    ints = vis.los_pairs(city.engine, [[-5, 0, 2], [-5, 0, 2]], [[30, 0, 2], [-5, 0, 40]])
+    np.testing.assert_array_equal(ints, [False, True])
+    blocked = segment_blocked_by_prisms_exact(
+        [[-5, 0, 2], [-5, 0, 2]], [[30, 0, 2], [-5, 0, 40]], city.footprints_enu_m, [0], [15]
+    )
+    np.testing.assert_array_equal(blocked, [True, False])
     # a single point may be given as a (3,) array
     one = vis.los_pairs(city.engine, rx[0], src[0])
     assert one.shape == (1,) and not one[0]
@@ -489,6 +496,8 @@ def test_graze_shrunk_prisms_by_one_metre_drops_thin_and_low_parts():
     assert len(same) == 4 and all(p.equals(q) for p, q in zip(same, fps, strict=True))
     np.testing.assert_array_equal(b0, base)
     np.testing.assert_array_equal(h0, heights)
+    _, b_int, h_int = graze_shrunk_prisms(fps[:1], [0], [5], 0.0)  # integers in, floats out
+    assert b_int.dtype == np.float64 and h_int.dtype == np.float64
 
 
 # ------------------------------------------------------------------ exact oracle, exact cases
