@@ -158,7 +158,7 @@ def test_each_baseline_gets_close_to_the_known_optimum(region, target) -> None:
         "pymoo_nsga2": (0.01, 0.05, True),
         "random_search": (0.10, None, False),
         "greedy_add_one": (0.10, 0.15, True),
-        # one run per count on 250 evaluations each (docs/algorithm.md Sec. 8.2); DE/rand/1
+        # one run per count on 250 evaluations each (docs/search.md Sec. 8.2); DE/rand/1
         # converges slowly in 12 generations (9 % above the 2-HAPS optimum with seed 1)
         "pso": (0.01, 0.05, True),
         "de": (0.01, 0.15, True),

@@ -1,5 +1,5 @@
 """Particle swarm, differential evolution and CMA-ES: one run per HAPS count on a shared
-budget (docs/algorithm.md Sec. 8.2), and the pairwise tests of Sec. 8.3."""
+budget (docs/search.md Sec. 8.2), and the pairwise tests of Sec. 8.3."""
 
 from __future__ import annotations
 

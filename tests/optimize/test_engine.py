@@ -1,6 +1,6 @@
 """The engine end to end, on a cheap synthetic objective whose optimum per count is known.
 
-Also the state round trip and resumption (docs/algorithm.md Sec. 6).
+Also the state round trip and resumption (docs/search.md Sec. 6).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Variation operators: SBX, BLX-alpha, polynomial mutation, count genes, alignment.
 
-Reference values follow the definitions of docs/algorithm.md Sec. 1-2 and are worked out by
+Reference values follow the definitions of docs/search.md Sec. 1-2 and are worked out by
 hand in the comments.
 """
 
@@ -244,7 +244,7 @@ def _fresh_from_region(rng):
 
 def test_crossover_of_aligned_identical_parents_returns_the_same_haps():
     """Same HAPS set, shuffled order: after Hungarian alignment BLX (d = 0) and SBX (skip) copy
-    the parents; index-wise pairing instead blends unrelated HAPS (docs/algorithm.md Sec. 2.4)."""
+    the parents; index-wise pairing instead blends unrelated HAPS (docs/search.md Sec. 2.4)."""
     rng = np.random.default_rng(3)
     pts = REGION.sample(rng, 4)
     pos_a = np.zeros((1, 8, 3))

@@ -1,6 +1,6 @@
 """Sorting, crowding and selection: fast non-dominated sort, ANND, SCD, IBTS, elite rule.
 
-Reference values follow the definitions of docs/algorithm.md Sec. 3-5 and are worked out by
+Reference values follow the definitions of docs/search.md Sec. 3-5 and are worked out by
 hand in the comments.
 """
 
@@ -66,7 +66,7 @@ STAIRCASE_F1 = np.array([22.9, 19.5, 17.7, 16.3, 15.8])
 
 
 def test_objective_crowding_reproduces_the_staircase_example():
-    """docs/algorithm.md Sec. 2.5 worked example, by hand.
+    """docs/search.md Sec. 2.5 worked example, by hand.
 
     f1 sorted ascending: 15.8 (N6) 16.3 (N5) 17.7 (N4) 19.5 (N3) 22.9 (N2); range 7.1.
       N6 (min) -> 1; N2 (max) -> 0; N5 = (17.7-15.8)/7.1 = 0.2676; N4 = (19.5-16.3)/7.1 =
@@ -80,7 +80,7 @@ def test_objective_crowding_reproduces_the_staircase_example():
     np.testing.assert_allclose(d_obj, expected, atol=1e-12)
     np.testing.assert_allclose(np.round(d_obj, 2), [0.50, 0.62, 0.48, 0.38, 0.50])
     # Only N3 passes the strict "> 0.5" test; the boundaries sit at exactly 0.5
-    # (docs/algorithm.md Sec. 4.2).
+    # (docs/search.md Sec. 4.2).
     assert np.flatnonzero(d_obj > 0.5).tolist() == [1]
     # Paper-figure sum convention doubles everything and nearly all pass.
     d_sum = objective_crowding(f, np.random.default_rng(0), aggregation="sum")
@@ -110,7 +110,7 @@ def test_annd_matrix_by_hand():
     pos[3, :3] = [[0, 0, 3], [1, 0, 3], [5, 5, 3]]  # D
     counts = np.array([1, 2, 2, 3])
     d = annd_matrix(pos, counts)
-    assert d[0, 1] == 0.0  # A nested in B: ANND(A -> B) = 0 (docs/algorithm.md Sec. 3.3)
+    assert d[0, 1] == 0.0  # A nested in B: ANND(A -> B) = 0 (docs/search.md Sec. 3.3)
     assert d[1, 2] == pytest.approx(1.0)  # equal counts: mean of both directions (1 and 1)
     assert d[0, 2] == pytest.approx(1.0)  # A -> C: nearest is (0, 1, 0)
     assert d[1, 3] == pytest.approx(3.0)  # B -> D: both at distance 3
@@ -181,7 +181,7 @@ def test_elite_selection_eq_1_2():
 
 
 def _pool_two_fronts():
-    """Front 1: (10, 2), (9, 3), (8, 4). Front 2: the staircase of docs/algorithm.md Sec. 2.5."""
+    """Front 1: (10, 2), (9, 3), (8, 4). Front 2: the staircase of docs/search.md Sec. 2.5."""
     f1 = np.concatenate([[10.0, 9.0, 8.0], STAIRCASE_F1])
     counts = np.concatenate([[2, 3, 4], STAIRCASE_N])
     pos = np.zeros((8, 8, 3))  # identical positions: d_dec = 0 in every front

@@ -6,12 +6,12 @@ Every method optimises the same objective (the scenario's average 3D CRLB,
 needs one), with the same count range, the same threshold ``tau`` and the same lexicographic
 elite rule (:func:`hapsplan.optimize.elite_index`, paper eqs. (1)-(2)). Budgets are counted in
 *candidates passed to the objective* (unique objective evaluations, nothing re-evaluated;
-``docs/algorithm.md`` Sec. 6 and 8) by one wrapper,
+``docs/search.md`` Sec. 6 and 8) by one wrapper,
 :class:`~hapsplan.baselines.archive.EvaluationArchive`, which also records every evaluated
 candidate, so a method's elite and its per-count best values are taken over everything it
 evaluated. Candidates are always evaluated in vectorised batches.
 
-One module per method (``docs/algorithm.md`` Sec. 8), each implementing
+One module per method (``docs/search.md`` Sec. 8), each implementing
 :class:`~hapsplan.baselines.base.BudgetedMethod` and listed in
 :mod:`hapsplan.baselines.registry`:
 

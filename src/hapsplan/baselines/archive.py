@@ -119,7 +119,7 @@ class EvaluationArchive:
         settings: OptimizerSettings,
         elapsed_s: float,
     ) -> BaselineResult:
-        """Elite over every record with a count in ``[N_min, N_max]`` (docs/algorithm.md Sec. 5.1).
+        """Elite over every record with a count in ``[N_min, N_max]`` (docs/search.md Sec. 5.1).
 
         Records with fewer than ``N_min`` HAPS (intermediate greedy steps) are not eligible.
         """

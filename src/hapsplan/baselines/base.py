@@ -32,7 +32,7 @@ class BaselineResult:
         Average 3D CRLB [m] of the elite.
     best_feasible : bool
         Whether the elite meets ``tau`` (False: the infeasible fallback of
-        docs/algorithm.md Sec. 5.1).
+        docs/search.md Sec. 5.1).
     best_positions_enu_m : (best_count, 3) float
         Elite HAPS positions in the region-centre ENU frame [m].
     lowest_f1_by_count : dict[int, float]
@@ -63,7 +63,7 @@ def default_budget(settings: OptimizerSettings) -> int:
 
 
 class BudgetedMethod(Protocol):
-    """The interface of a budgeted baseline (``docs/algorithm.md`` Sec. 8.1).
+    """The interface of a budgeted baseline (``docs/search.md`` Sec. 8.1).
 
     A method evaluates candidates only through an
     :class:`~hapsplan.baselines.archive.EvaluationArchive` created with ``budget`` (which

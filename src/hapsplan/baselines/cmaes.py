@@ -59,7 +59,7 @@ cma_es = per_count_method(
     "cma_es",
     _cma_count,
     summary="""
-    Hansen's CMA-ES (``cma`` 4), one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
+    Hansen's CMA-ES (``cma`` 4), one run per HAPS count (``docs/search.md`` Sec. 8.2).
 
     ``cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0, 1]})`` with the package's default
     population ``4 + floor(3 ln(3 N))`` and its default stopping rules, on the ``3 N``

@@ -32,7 +32,7 @@ differential_evolution = per_count_method(
     "differential_evolution",
     pymoo_count_run(_de_algorithm),
     summary="""
-    pymoo 0.6.2's differential evolution, one run per HAPS count (``docs/algorithm.md`` 8.2).
+    pymoo 0.6.2's differential evolution, one run per HAPS count (``docs/search.md`` 8.2).
 
     ``DE(pop_size=N_pop, variant="DE/rand/1/bin", F=0.5, CR=0.9)`` (Storn and Price, J.
     Global Optim. 11, 1997; pymoo adds polynomial mutation with probability 0.1 after the

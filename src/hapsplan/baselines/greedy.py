@@ -26,7 +26,7 @@ def greedy_add_one(
     random_phase: bool = True,
     batch_size: int = DEFAULT_BATCH,
 ) -> BaselineResult:
-    """Greedy sequential placement on a coarse grid (``docs/algorithm.md`` Sec. 8).
+    """Greedy sequential placement on a coarse grid (``docs/search.md`` Sec. 8).
 
     HAPS are added one at a time; each is the best point of a cell-centred
     (azimuth, elevation, altitude) grid (:func:`cone_grid`) given the HAPS already placed. It

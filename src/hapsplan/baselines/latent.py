@@ -150,7 +150,7 @@ class LatentSlotRepair(Repair):
 
 
 class LatentSlotSampling(Sampling):
-    """pymoo sampling mirroring the ASDNSGA-II's initialisation (``docs/algorithm.md`` Sec. 6).
+    """pymoo sampling mirroring the ASDNSGA-II's initialisation (``docs/search.md`` Sec. 6).
 
     Counts are stratified (each count ``~n / (N_max - N_min + 1)`` times, shuffled), the count
     gene uniform in the count's rounding cell, and every latent slot uniform in ``S``

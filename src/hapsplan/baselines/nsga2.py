@@ -31,7 +31,7 @@ def pymoo_nsga2(
     *,
     duplicates: Literal["decoded", "genotype"] = "decoded",
 ) -> BaselineResult:
-    """pymoo 0.6.2's NSGA-II on the latent-slot encoding (``docs/algorithm.md`` Sec. 8).
+    """pymoo 0.6.2's NSGA-II on the latent-slot encoding (``docs/search.md`` Sec. 8).
 
     ``x in R^{1 + 3 N_max}``: ``x_0 in [N_min - 0.5, N_max + 0.5]`` decoded by
     ``floor(x_0 + 0.5)``, then ``N_max`` slot positions in the box-normalised operator box of

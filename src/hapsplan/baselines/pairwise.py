@@ -1,4 +1,4 @@
-"""Pairwise tests between methods over seeds (``docs/algorithm.md`` Sec. 8.3).
+"""Pairwise tests between methods over seeds (``docs/search.md`` Sec. 8.3).
 
 Runs of two methods on the same scenario and budget are compared by the two-sided
 Mann-Whitney U test (Wilcoxon rank-sum; scipy's exact distribution when both samples have

@@ -1,4 +1,4 @@
-"""Per-count runs of a single-objective search, sharing one budget (``docs/algorithm.md`` Sec. 8.2).
+"""Per-count runs of a single-objective search, sharing one budget (``docs/search.md`` Sec. 8.2).
 
 A single-objective method (particle swarm, differential evolution, CMA-ES) cannot minimise
 the pair ``(f1, N)`` of paper eq. (1) directly. It is run once per HAPS count

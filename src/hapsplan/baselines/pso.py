@@ -21,7 +21,7 @@ pso = per_count_method(
     "pso",
     pymoo_count_run(_pso_algorithm),
     summary="""
-    pymoo 0.6.2's particle swarm, one run per HAPS count (``docs/algorithm.md`` Sec. 8.2).
+    pymoo 0.6.2's particle swarm, one run per HAPS count (``docs/search.md`` Sec. 8.2).
 
     ``PSO(pop_size=N_pop)`` with pymoo's defaults (inertia ``w = 0.9``, ``c1 = c2 = 2``,
     adapted during the run from the swarm's evolutionary state as in Zhan et al.'s adaptive

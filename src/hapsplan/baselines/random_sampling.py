@@ -21,7 +21,7 @@ def random_search(
     *,
     batch_size: int = DEFAULT_BATCH,
 ) -> BaselineResult:
-    """Stratified random search (``docs/algorithm.md`` Sec. 8).
+    """Stratified random search (``docs/search.md`` Sec. 8).
 
     The budget is split evenly over the counts ``N_min .. N_max`` (the remainder goes to the
     lowest counts, one each); positions are uniform in ``S`` (:meth:`HapsRegion.sample`).

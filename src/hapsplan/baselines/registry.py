@@ -1,4 +1,4 @@
-"""The budgeted methods that ``hapsplan compare`` knows, by key (``docs/algorithm.md`` Sec. 8.1).
+"""The budgeted methods that ``hapsplan compare`` knows, by key (``docs/search.md`` Sec. 8.1).
 
 A new method is one module implementing :class:`hapsplan.baselines.base.BudgetedMethod` plus
 one entry in :data:`BUDGETED` and :data:`DISPLAY_NAMES` (and in :data:`METHODS` if it should run

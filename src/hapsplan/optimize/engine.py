@@ -1,4 +1,4 @@
-"""The step-wise engine of the modified ASDNSGA-II (paper Alg. 1; ``docs/algorithm.md`` Sec. 6)."""
+"""The step-wise engine of the modified ASDNSGA-II (paper Alg. 1; ``docs/search.md`` Sec. 6)."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def _lowest_by_count(f1: NDArray[np.float64], counts: NDArray[np.int64]) -> dict
 
 
 class ASDNSGA2:
-    """Step-wise modified ASDNSGA-II (paper Alg. 1; docs/algorithm.md Sec. 6).
+    """Step-wise modified ASDNSGA-II (paper Alg. 1; docs/search.md Sec. 6).
 
     Parameters
     ----------
@@ -191,7 +191,7 @@ class ASDNSGA2:
 
     # ------------------------------------------------------------------ public API
     def initialize(self) -> OptimizerState:
-        """Initial population ``P_0`` (docs/algorithm.md Sec. 6), evaluated in one objective call.
+        """Initial population ``P_0`` (docs/search.md Sec. 6), evaluated in one objective call.
 
         Counts are stratified (each count ``~N_pop / (N_max - N_min + 1)`` times, shuffled) or
         i.i.d. uniform (``settings.init_counts``); positions are uniform in ``S``.
@@ -373,7 +373,7 @@ class ASDNSGA2:
     def finalize(self, state: OptimizerState) -> OptimizationResult:
         """Result for ``state``: the elite of its population (the final elite step).
 
-        See docs/algorithm.md Sec. 6.
+        See docs/search.md Sec. 6.
         """
         e, feasible = elite_index(state.f1, state.counts, self.settings.threshold_m)
         n = int(state.counts[e])

@@ -2,7 +2,7 @@
 
 SBX, BLX-alpha and bounded polynomial mutation on gene arrays, the count gene, the Hungarian
 alignment of two parents' HAPS and the assembly of children whose count differs from their
-parents' (paper Sec. III-A; ``docs/algorithm.md`` Sec. 1-2). Projection onto the feasible set
+parents' (paper Sec. III-A; ``docs/search.md`` Sec. 1-2). Projection onto the feasible set
 is :meth:`hapsplan.region.HapsRegion.project`, applied by the engine after each operator.
 """
 
@@ -51,7 +51,7 @@ def sbx_crossover(
     prob_swap: float = 0.5,
     bounded: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Simulated binary crossover of parent gene arrays (docs/algorithm.md Sec. 2.1; Deb & Agrawal).
+    """Simulated binary crossover of parent gene arrays (docs/search.md Sec. 2.1; Deb & Agrawal).
 
     Each variable is crossed with probability ``prob_var`` (skipped when the parents are equal
     to within ``1e-14`` of the variable range, or the range is empty). With ``y_lo < y_hi`` and
@@ -137,7 +137,7 @@ def blx_alpha_crossover(
     alpha: float,
     rng: np.random.Generator,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Blend crossover BLX-alpha (docs/algorithm.md Sec. 2.2; Eshelman & Schaffer).
+    """Blend crossover BLX-alpha (docs/search.md Sec. 2.2; Eshelman & Schaffer).
 
     Every variable of each child is drawn independently and uniformly from
     ``[min(y1, y2) - alpha d, max(y1, y2) + alpha d]`` with ``d = |y1 - y2|``, then clipped to
@@ -177,7 +177,7 @@ def polynomial_mutation(
     rng: np.random.Generator,
     mask: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
-    """Bounded polynomial mutation (docs/algorithm.md Sec. 2.3; Deb).
+    """Bounded polynomial mutation (docs/search.md Sec. 2.3; Deb).
 
     With ``delta_1 = (y - lower) / (upper - lower)``, ``delta_2 = (upper - y) / (upper -
     lower)``, ``u ~ U(0, 1)`` and ``mu = 1 / (eta + 1)``:
@@ -226,7 +226,7 @@ def round_count(x: ArrayLike, n_min: int, n_max: int) -> NDArray[np.int64]:
     """Round real count genes with ``floor(x + 0.5)`` and clip to ``[n_min, n_max]``.
 
     Half-up rounding (not numpy's half-to-even) gives every count, including the two bounds, an
-    interval of width 1 in ``[n_min - 0.5, n_max + 0.5]`` (docs/algorithm.md Sec. 1).
+    interval of width 1 in ``[n_min - 0.5, n_max + 0.5]`` (docs/search.md Sec. 1).
     """
     return np.clip(np.floor(np.asarray(x, dtype=float) + 0.5), n_min, n_max).astype(np.int64)
 
@@ -237,7 +237,7 @@ def align_positions(
     method: str = "hungarian",
     rng: np.random.Generator | None = None,
 ) -> NDArray[np.int64]:
-    """Order of ``b``'s HAPS that pairs them with ``a``'s (docs/algorithm.md Sec. 2.4).
+    """Order of ``b``'s HAPS that pairs them with ``a``'s (docs/search.md Sec. 2.4).
 
     Parameters
     ----------
@@ -289,7 +289,7 @@ def assemble_child(
     rng: np.random.Generator,
     fresh: Callable[[int], NDArray[np.float64]],
 ) -> NDArray[np.float64]:
-    """Positions of a child whose count differs from its parents' (docs/algorithm.md Sec. 2.4).
+    """Positions of a child whose count differs from its parents' (docs/search.md Sec. 2.4).
 
     The child's pool is its ``n_A`` crossed positions followed by the larger parent's unmatched
     HAPS (``n_B - n_A`` of them):
@@ -353,13 +353,13 @@ def crossover_pairs(
     rng: np.random.Generator,
     fresh: Callable[[int], NDArray[np.float64]],
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
-    """Cross ``K`` parent pairs with aligned HAPS and count genes (docs/algorithm.md Sec. 2.4, 4.2).
+    """Cross ``K`` parent pairs with aligned HAPS and count genes (docs/search.md Sec. 2.4, 4.2).
 
     For each pair the parent with fewer HAPS (``A``) is matched to the other (``B``, see
     :func:`align_positions`); the gene vectors ``(N, p_1, ..., p_Nmax)`` are crossed with SBX
     and/or BLX-alpha (the count on ``[N_min - 0.5, N_max + 0.5]``, positions within the
     operator box); the child in each parent's slot is taken from the output of that slot's
-    operator (``sbx_a``/``sbx_b``; "per-parent child slots", docs/algorithm.md Sec. 4.2); its count
+    operator (``sbx_a``/``sbx_b``; "per-parent child slots", docs/search.md Sec. 4.2); its count
     is rounded (:func:`round_count`) and its positions assembled by :func:`assemble_child`.
     Positions are *not* projected here.
 
@@ -503,7 +503,7 @@ def _resize(
     rng: np.random.Generator,
     fresh: Callable[[int], NDArray[np.float64]],
 ) -> NDArray[np.float64]:
-    """Apply count changes: delete random HAPS or append fresh ones (docs/algorithm.md Sec. 2.5)."""
+    """Apply count changes: delete random HAPS or append fresh ones (docs/search.md Sec. 2.5)."""
     out = pos.copy()
     for i in np.flatnonzero(counts_new != counts_old):
         old, new = int(counts_old[i]), int(counts_new[i])
@@ -526,7 +526,7 @@ def mutate_population(
     rng: np.random.Generator,
     fresh: Callable[[int], NDArray[np.float64]],
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Polynomial mutation of count and position genes (docs/algorithm.md Sec. 2.5, 2.6).
+    """Polynomial mutation of count and position genes (docs/search.md Sec. 2.5, 2.6).
 
     Genes of eligible children are selected with the per-gene probability of
     ``settings.mutation`` / ``settings.mutation_gene_prob`` (in ``"per_pair"`` mode at least one

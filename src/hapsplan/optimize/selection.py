@@ -3,7 +3,7 @@
 Fast non-dominated sorting, ANND decision-space crowding, Yue's objective-space crowding and
 the special crowding distance, IBTS, the heuristic crossover-type assignment, environmental
 selection, duplicate detection and the elite rule of paper eqs. (1)-(2) (paper Sec. III-B to
-III-D; ``docs/algorithm.md`` Sec. 3-5).
+III-D; ``docs/search.md`` Sec. 3-5).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def nan_to_inf(f: ArrayLike) -> NDArray[np.float64]:
 
 
 def fast_non_dominated_sort(objectives: ArrayLike) -> NDArray[np.int64]:
-    """Pareto ranks of a population under minimisation (docs/algorithm.md Sec. 3.1).
+    """Pareto ranks of a population under minimisation (docs/search.md Sec. 3.1).
 
     Deb et al. 2002, fast non-dominated sorting.
 
@@ -72,7 +72,7 @@ _ANND_UNIQUE_MIN = 512
 def annd_matrix(
     positions_norm: ArrayLike, counts: ArrayLike, aggregation: str = "mean"
 ) -> NDArray[np.float64]:
-    """Pairwise ANND distances between individuals (docs/algorithm.md Sec. 3.3, paper Sec. III-B).
+    """Pairwise ANND distances between individuals (docs/search.md Sec. 3.3, paper Sec. III-B).
 
     ``ANND(A -> B)`` aggregates, over the HAPS of ``A``, the distance to the nearest HAPS of
     ``B`` (one-sided Chamfer distance): mean (recommended) or sum. The distance of a pair is
@@ -129,7 +129,7 @@ def annd_matrix(
 def decision_crowding(distances: ArrayLike, rule: str = "two_nearest") -> NDArray[np.float64]:
     """Decision-space crowding of the members of one front from their ANND matrix.
 
-    docs/algorithm.md Sec. 3.3: with ``d_(1) <= d_(2)`` the distances to the nearest and
+    docs/search.md Sec. 3.3: with ``d_(1) <= d_(2)`` the distances to the nearest and
     second-nearest other members and ``D_max`` the largest pairwise distance of the front:
     one member -> 1; ``D_max = 0`` -> 0 for all; two members -> ``2 d_(1) / D_max`` (Yue's
     boundary rule); otherwise ``(d_(1) + d_(2)) / D_max``. With ``rule="nearest"``:
@@ -168,12 +168,12 @@ def objective_crowding(
     rng: np.random.Generator | None = None,
     aggregation: str = "mean",
 ) -> NDArray[np.float64]:
-    """Yue's objective-space crowding of the members of one front (docs/algorithm.md Sec. 3.2).
+    """Yue's objective-space crowding of the members of one front (docs/search.md Sec. 3.2).
 
     Per objective, sorted ascending: interior members get ``(f_next - f_prev) / range``, the
     minimum gets 1 and the maximum 0 (minimisation; Yue's replacement for Omni-optimizer's
     infinity); a single member gets 1 and a zero-range objective gives 1 to every member
-    (docs/algorithm.md Sec. 3.2). Contributions are averaged (Yue's code) or summed (paper
+    (docs/search.md Sec. 3.2). Contributions are averaged (Yue's code) or summed (paper
     figure). Ties are ordered at random (``rng``; stable sort after a shuffle).
     ``+inf`` values are replaced by ``max_finite + max(range_finite, 1)`` so that they rank
     last without producing NaN.
@@ -219,7 +219,7 @@ def objective_crowding(
 
 
 def special_crowding_distance(d_dec: ArrayLike, d_obj: ArrayLike) -> NDArray[np.float64]:
-    """Special crowding distance of one front (Yue et al. eqs. 6-7; docs/algorithm.md Sec. 3.4).
+    """Special crowding distance of one front (Yue et al. eqs. 6-7; docs/search.md Sec. 3.4).
 
     ``SCD_i = max(d_dec_i, d_obj_i)`` if ``d_dec_i > mean(d_dec)`` or ``d_obj_i > mean(d_obj)``
     (strict), else ``min(d_dec_i, d_obj_i)``; the means are over the front.
@@ -285,7 +285,7 @@ def population_crowding(
 
 
 def ibts(ranks: ArrayLike, scd: ArrayLike, n: int, rng: np.random.Generator) -> NDArray[np.int64]:
-    """Improved binary tournament selection (paper Sec. III; docs/algorithm.md Sec. 4.1).
+    """Improved binary tournament selection (paper Sec. III; docs/search.md Sec. 4.1).
 
     Each of the ``n`` mating slots draws two distinct individuals uniformly at random; the
     lower rank wins, equal ranks go to the larger SCD, equal SCD to a fair coin.
@@ -314,7 +314,7 @@ def crossover_assignment(
     d_dec_threshold: float = 0.5,
     d_obj_threshold: float = 0.5,
 ) -> NDArray[np.bool_]:
-    """Heuristic crossover type per individual (paper Sec. III-C; docs/algorithm.md Sec. 4.2).
+    """Heuristic crossover type per individual (paper Sec. III-C; docs/search.md Sec. 4.2).
 
     SBX iff ``r = 1`` and ``d_dec > d_dec_threshold`` and ``d_obj > d_obj_threshold``
     (strict), otherwise BLX-alpha.
@@ -333,11 +333,11 @@ def crossover_assignment(
 
 
 def elite_index(f1: ArrayLike, counts: ArrayLike, threshold_m: float) -> tuple[int, bool]:
-    """Best individual by the lexicographic rule of paper eqs. (1)-(2) (docs/algorithm.md Sec. 5.1).
+    """Best individual by the lexicographic rule of paper eqs. (1)-(2) (docs/search.md Sec. 5.1).
 
     Among the individuals with ``f1 <= threshold_m``, take those with the fewest HAPS and of
     them the lowest ``f1`` (ties: lowest index). If none meets the threshold (the fallback of
-    docs/algorithm.md Sec. 5.1): the lowest ``f1`` overall (the smallest violation), ties to fewer
+    docs/search.md Sec. 5.1): the lowest ``f1`` overall (the smallest violation), ties to fewer
     HAPS, then lowest index; flagged infeasible.
 
     Parameters
@@ -376,7 +376,7 @@ def environmental_selection(
     settings: OptimizerSettings,
     rng: np.random.Generator,
 ) -> tuple[NDArray[np.int64], bool]:
-    """Survivors of the merged parents and offspring (paper Sec. III-D; docs/algorithm.md Sec. 5.2).
+    """Survivors of the merged parents and offspring (paper Sec. III-D; docs/search.md Sec. 5.2).
 
     Whole fronts of the fast non-dominated sort on ``(f1, N)`` are copied while they fit; the
     remainder of the last partial front is filled by descending SCD computed on that front
@@ -451,7 +451,7 @@ def duplicate_mask(
 ) -> NDArray[np.bool_]:
     """Which new individuals duplicate a reference one or an earlier one.
 
-    See docs/algorithm.md Sec. 5.3.
+    See docs/search.md Sec. 5.3.
 
     Two individuals are duplicates when their counts are equal and their HAPS *sets* coincide
     (order-independent) to within ``tol`` per coordinate.

@@ -1,8 +1,8 @@
 """Settings of the modified ASDNSGA-II.
 
 The parameters of paper Table II and one switch per choice the paper leaves open (each marked
-[choice] in ``docs/algorithm.md``); ``OptimizerSettings.preset`` names the paper-literal and the
-robust readings (docs/algorithm.md Sec. 6).
+[choice] in ``docs/search.md``); ``OptimizerSettings.preset`` names the paper-literal and the
+robust readings (docs/search.md Sec. 6).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class OptimizerSettings:
     ----------
     crossover_probability, mutation_probability : float
         ``p_c`` per parent pair and ``p_m`` (Table II: 0.9, 0.01). What ``p_m`` gates is set by
-        ``mutation`` (docs/algorithm.md Sec. 2.5).
+        ``mutation`` (docs/search.md Sec. 2.5).
     eta_crossover, eta_mutation : float
         Distribution indices ``eta_c``, ``eta_m`` of SBX and polynomial mutation (Table II: 20).
     population, generations : int
@@ -37,7 +37,7 @@ class OptimizerSettings:
     d_dec_threshold, d_obj_threshold : float
         Thresholds of the heuristic crossover-type assignment (Table II: 0.5, 0.5; strict ``>``).
     blx_alpha : float
-        BLX-alpha extension (not reported by the paper; 0.5 as in docs/algorithm.md Sec. 2.2).
+        BLX-alpha extension (not reported by the paper; 0.5 as in docs/search.md Sec. 2.2).
     sbx_prob_var, sbx_prob_swap : float
         SBX per-variable crossover and child-exchange probabilities (Deb/pymoo: 0.5, 0.5).
     sbx_bounded : bool
@@ -46,43 +46,43 @@ class OptimizerSettings:
     mutation : {"per_pair", "per_gene"}
         ``"per_pair"``: Alg. 1 literally, one Bernoulli(``p_m``) per pair mutates both
         children, each gene then with probability ``mutation_gene_prob`` (default
-        ``1/(1 + 3 N)``, Deb's convention) and at least one gene (docs/algorithm.md Sec. 2.5).
+        ``1/(1 + 3 N)``, Deb's convention) and at least one gene (docs/search.md Sec. 2.5).
         ``"per_gene"``: no pair gate; every gene of every child mutates independently with
         probability ``mutation_gene_prob`` (default ``p_m``: the "p_m is per variable"
-        reading of docs/algorithm.md Sec. 2.5).
+        reading of docs/search.md Sec. 2.5).
     mutation_gene_prob : float or None
         Per-gene mutation probability; ``None`` selects the mode's default (above).
     count_step_prob : float
         Probability per child of an extra +-1 step of the count (uniform direction, inward at
         the bounds), added HAPS drawn uniformly in ``S``, removed HAPS chosen at random. A
-        documented deviation (docs/algorithm.md Sec. 2.6; BLX-alpha and SBX cannot create counts
+        documented deviation (docs/search.md Sec. 2.6; BLX-alpha and SBX cannot create counts
         outside their parents' range when the counts are equal or adjacent). 0 = off.
     alignment : {"hungarian", "index"}
-        Pairing of the parents' HAPS before crossover (docs/algorithm.md Sec. 2.4): minimum-cost
+        Pairing of the parents' HAPS before crossover (docs/search.md Sec. 2.4): minimum-cost
         matching in box-normalised coordinates, or the literal index-wise pairing.
     crossover : {"heuristic", "sbx", "blx", "random"}
         Crossover-type assignment: the paper's heuristic (Sec. III-C) or ablations (always
         SBX, always BLX-alpha, fair coin per parent).
     pair_semantics : {"per_parent", "both", "either"}
-        How the two parents' assignments combine (docs/algorithm.md Sec. 4.2): each child slot uses
+        How the two parents' assignments combine (docs/search.md Sec. 4.2): each child slot uses
         its own parent's operator; or SBX iff both / either parent qualifies.
     annd_aggregation : {"mean", "sum"}
-        One-sided Chamfer aggregation in ANND (docs/algorithm.md Sec. 3.3; mean default, sum
+        One-sided Chamfer aggregation in ANND (docs/search.md Sec. 3.3; mean default, sum
         literal).
     d_dec_rule : {"two_nearest", "nearest"}
         Per-individual decision crowding from the ANND matrix of a front
-        (docs/algorithm.md Sec. 3.3):
+        (docs/search.md Sec. 3.3):
         ``(d_(1) + d_(2)) / D_max`` or ``d_(1) / D_max``.
     cd_aggregation : {"mean", "sum"}
         Aggregation over objectives of Yue's objective-space crowding (code: mean; paper
-        figure: sum; docs/algorithm.md Sec. 4.2).
+        figure: sum; docs/search.md Sec. 4.2).
     normalize_distances : bool
-        Measure decision-space distances in box-normalised coordinates (docs/algorithm.md
+        Measure decision-space distances in box-normalised coordinates (docs/search.md
         Sec. 1) or in metres.
     eliminate_duplicates : bool
         Replace offspring that duplicate a parent or an earlier offspring (same count, same
         position set within ``duplicate_tol`` in normalised coordinates) by new matings, up to
-        ``duplicate_retries`` rounds (docs/algorithm.md Sec. 5.3; pymoo does this by default).
+        ``duplicate_retries`` rounds (docs/search.md Sec. 5.3; pymoo does this by default).
     duplicate_tol : float
         Duplicate tolerance in box-normalised coordinates.
     duplicate_retries : int
@@ -172,7 +172,7 @@ class OptimizerSettings:
             ``"paper"``: Algorithm 1 and Table II literally (per-pair mutation gate, no
             duplicate elimination, no count step). ``"robust"``: the paper plus three named
             fixes: ``mutation="per_gene"`` with ``mutation_gene_prob=None`` (every gene of
-            every child with probability ``p_m``; docs/algorithm.md Sec. 2.5),
+            every child with probability ``p_m``; docs/search.md Sec. 2.5),
             ``eliminate_duplicates=True`` (Sec. 5.3) and ``count_step_prob=0.05`` (Sec. 2.6).
         **overrides
             Field values replacing the preset's.

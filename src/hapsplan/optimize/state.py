@@ -1,7 +1,7 @@
 """The explicit, JSON-serialisable state of a run, its per-generation records and its result.
 
 :class:`OptimizerState` holds everything between two generations, so a checkpoint resumes
-bit-identically (``docs/algorithm.md`` Sec. 6).
+bit-identically (``docs/search.md`` Sec. 6).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class GenerationRecord:
     best_count, best_f1, best_feasible
         The elite of the population (:func:`elite_index`); for generation ``g`` this is the
         paper's ``P*_{g+1}`` (elite selection at the start of the next generation), so the last
-        record is the final elite step after the loop (docs/algorithm.md Sec. 6).
+        record is the final elite step after the loop (docs/search.md Sec. 6).
     lowest_f1_by_count : dict[int, float]
         Lowest ``f1`` per HAPS count present (paper Fig. 4/5).
     sbx_fraction : float
@@ -103,7 +103,7 @@ class OptimizerState:
     positions : (P, N_max, 3) float
         ENU positions [m] in the region-centre frame; slots beyond the count are zero.
     f1 : (P,) float
-        Cached objective values of the population (never re-evaluated, docs/algorithm.md Sec. 6).
+        Cached objective values of the population (never re-evaluated, docs/search.md Sec. 6).
     rng_state : dict
         ``numpy.random.Generator.bit_generator.state`` to continue from.
     evaluations : int
@@ -172,7 +172,7 @@ class OptimizationResult:
     best_f1 : float
         Average 3D CRLB [m] of the elite.
     best_feasible : bool
-        Whether the elite meets ``tau`` (False: infeasible fallback, docs/algorithm.md Sec. 5.1).
+        Whether the elite meets ``tau`` (False: infeasible fallback, docs/search.md Sec. 5.1).
     best_positions_enu_m : (best_count, 3) float
         Elite HAPS positions in the region-centre ENU frame [m].
     lowest_f1_by_count : dict[int, float]
