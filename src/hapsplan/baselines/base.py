@@ -142,6 +142,26 @@ def resolve_run(
     return s, value
 
 
+def split_budget(budget: int, count_min: int, count_max: int) -> dict[int, int]:
+    """Evaluations per HAPS count: ``budget`` split evenly, the remainder to the lowest counts.
+
+    Parameters
+    ----------
+    budget : int
+        Unique evaluations in all.
+    count_min, count_max : int
+        The count range.
+
+    Returns
+    -------
+    dict[int, int]
+        Count -> evaluations; the values add up to ``budget``.
+    """
+    counts = list(range(int(count_min), int(count_max) + 1))
+    base, extra = divmod(int(budget), len(counts))
+    return {n: base + (1 if i < extra else 0) for i, n in enumerate(counts)}
+
+
 def check_batch_size(batch_size: int) -> int:
     if int(batch_size) < 1:
         raise ValueError("batch_size must be at least 1")

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import BaselineResult, BudgetedMethod, resolve_run
+from hapsplan.baselines.base import BaselineResult, BudgetedMethod, resolve_run, split_budget
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
@@ -41,26 +41,6 @@ __all__ = [
 
 #: What a pymoo or cma run is told for a non-finite objective (they need finite numbers).
 INF_STANDIN = 1e30
-
-
-def split_budget(budget: int, count_min: int, count_max: int) -> dict[int, int]:
-    """Evaluations per HAPS count: ``budget`` split evenly, the remainder to the lowest counts.
-
-    Parameters
-    ----------
-    budget : int
-        Unique evaluations in all.
-    count_min, count_max : int
-        The count range.
-
-    Returns
-    -------
-    dict[int, int]
-        Count -> evaluations; the values add up to ``budget``.
-    """
-    counts = list(range(int(count_min), int(count_max) + 1))
-    base, extra = divmod(int(budget), len(counts))
-    return {n: base + (1 if i < extra else 0) for i, n in enumerate(counts)}
 
 
 def count_seed(seed: int, count: int, method: str = "") -> int:

@@ -7,7 +7,13 @@ import time
 import numpy as np
 
 from hapsplan.baselines.archive import EvaluationArchive
-from hapsplan.baselines.base import DEFAULT_BATCH, BaselineResult, check_batch_size, resolve_run
+from hapsplan.baselines.base import (
+    DEFAULT_BATCH,
+    BaselineResult,
+    check_batch_size,
+    resolve_run,
+    split_budget,
+)
 from hapsplan.optimize import Objective, OptimizerSettings
 from hapsplan.region import HapsRegion
 
@@ -48,12 +54,9 @@ def random_search(
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     archive = EvaluationArchive(objective, s.count_max, budget)
-    counts = np.arange(s.count_min, s.count_max + 1)
-    per_count = np.full(counts.size, budget // counts.size)
-    per_count[: budget % counts.size] += 1
-    for n, total in zip(counts, per_count, strict=True):
-        for start in range(0, int(total), batch_size):
-            m = min(batch_size, int(total) - start)
-            pts = region.sample(rng, m * int(n)).reshape(m, int(n), 3)
-            archive(pts, np.ones((m, int(n)), dtype=bool))
+    for n, total in split_budget(budget, s.count_min, s.count_max).items():
+        for start in range(0, total, batch_size):
+            m = min(batch_size, total - start)
+            pts = region.sample(rng, m * n).reshape(m, n, 3)
+            archive(pts, np.ones((m, n), dtype=bool))
     return archive.result("random_search", int(seed), s, time.perf_counter() - t0)
