@@ -285,6 +285,13 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="run the survivors of an earlier run in --workdir again against the current tests",
     )
+    parser.add_argument(
+        "--report",
+        type=Path,
+        default=None,
+        help="where the report goes (default: report.md in --workdir); runs of other modules "
+        "at the same time keep their reports apart this way",
+    )
     parser.add_argument("--list", action="store_true", help="print the modules and exit")
     parser.add_argument(
         "--write-setup-cfg",
@@ -309,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     workdir = args.workdir.resolve()
     workdir.mkdir(parents=True, exist_ok=True)
+    report = (args.report if args.report is not None else workdir / "report.md").resolve()
+    report.parent.mkdir(parents=True, exist_ok=True)
     results = []
     for module in modules:
         r = run_module(module, workdir, args.max_children, reuse=args.reuse, retest=args.retest)
@@ -318,8 +327,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['tested'] - r['killed']:4d} alive ({100 * r['survival']:.1f} %)",
             flush=True,
         )
-        (workdir / "report.md").write_text(_report(results), encoding="utf-8")
-    print(f"report: {workdir / 'report.md'}")
+        report.write_text(_report(results), encoding="utf-8")
+    print(f"report: {report}")
     return 0 if all(r["returncode"] == 0 for r in results) else 1
 
 
