@@ -1,0 +1,127 @@
+"""Sorting, crowding and selection on hand-worked cases (docs/search.md Sec. 3-5).
+
+The objective-space crowding of fronts with infinite or NaN values and with ties; crowding
+computed front by front; the defaults of the crossover-type assignment; duplicates whose HAPS
+share coordinates, at a zero tolerance and either side of a tolerance; each refusal's
+sentence.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hapsplan.optimize import (
+    OptimizerSettings,
+    annd_matrix,
+    crossover_assignment,
+    decision_crowding,
+    duplicate_mask,
+    elite_index,
+    fast_non_dominated_sort,
+    objective_crowding,
+    population_crowding,
+)
+
+
+def test_objective_crowding_replaces_infinite_values_after_the_finite_maximum():
+    """``+inf`` (and NaN, treated as ``+inf``) becomes ``max_finite + max(range, 1)``.
+
+    f1 = (inf, 10, 8, 6): 6 -> 1 (minimum), 8 -> (10 - 6) / 8 = 0.5, 10 -> (14 - 8) / 8 =
+    0.75 (inf -> 10 + 4 = 14, span 8), inf -> 0; N = (1, 2, 3, 4): 1, 2/3, 2/3, 0.
+    A range below one: f1 = (inf, 1.2, 1.0, 1.1): inf -> 1.2 + 1 = 2.2, span 1.2, so 1.2 ->
+    (2.2 - 1.1) / 1.2 = 11/12 and 1.1 -> (1.2 - 1.0) / 1.2 = 1/6.
+    """
+    f = np.array([[np.inf, 1.0], [10.0, 2.0], [8.0, 3.0], [6.0, 4.0]])
+    expected = [(0.0 + 1.0) / 2, (0.75 + 2 / 3) / 2, (0.5 + 2 / 3) / 2, (1.0 + 0.0) / 2]
+    np.testing.assert_allclose(objective_crowding(f), expected, rtol=0, atol=1e-15)
+    small = np.array([[np.inf], [1.2], [1.0], [1.1]])
+    np.testing.assert_allclose(objective_crowding(small), [0.0, 11 / 12, 1.0, 1 / 6], atol=1e-15)
+    small[0, 0] = np.nan
+    np.testing.assert_allclose(objective_crowding(small), [0.0, 11 / 12, 1.0, 1 / 6], atol=1e-15)
+    # every value infinite: a zero range, so 1 for every member
+    np.testing.assert_array_equal(objective_crowding(np.full((3, 1), np.inf)), [1.0, 1.0, 1.0])
+
+
+def test_objective_crowding_orders_ties_by_input_or_at_random():
+    """f1 = (1, 1, 1, 3): in sorted order the first gets 1, the second (1 - 1) / 2 = 0, the
+    third (3 - 1) / 2 = 1, the maximum 0. Without a generator the tied members keep their
+    input order; with one, each of them is the middle one (0) a third of the time."""
+    f = np.array([[1.0], [1.0], [1.0], [3.0]])
+    np.testing.assert_array_equal(objective_crowding(f), [1.0, 0.0, 1.0, 0.0])
+    middle = np.zeros(3)
+    for seed in range(600):
+        d = objective_crowding(f, np.random.default_rng(seed))
+        assert sorted(d[:3].tolist()) == [0.0, 1.0, 1.0] and d[3] == 0.0
+        middle[np.flatnonzero(d[:3] == 0.0)] += 1
+    assert stats.chisquare(middle).pvalue > 1e-3
+
+
+def test_population_crowding_is_computed_front_by_front():
+    """Three fronts, interleaved in the population; each front's HAPS coincide (``D_max = 0``,
+    so ``d_dec = 0``) but for the single member of front 3 (``d_dec = d_obj = 1``).
+
+    Front 1 (10, 2), (9, 3), (8, 4): d_obj = 0.5, 1, 0.5 (mean 2/3), so SCD = 0, 1, 0.
+    Front 2 (12, 3), (11, 4): d_obj = 0.5, 0.5, neither above the mean: SCD = 0, 0.
+    Front 3 (20, 8): 1, 1, 1.
+    """
+    f1 = np.array([12.0, 10.0, 9.0, 11.0, 20.0, 8.0])
+    counts = np.array([3, 2, 3, 4, 8, 4])
+    ranks = fast_non_dominated_sort(np.column_stack([f1, counts]))
+    np.testing.assert_array_equal(ranks, [2, 1, 1, 2, 3, 1])
+    pos = np.zeros((6, 8, 3))
+    pos[[0, 3]] = 0.3
+    pos[[1, 2, 5]] = 0.7
+    pos[4] = np.linspace(0.0, 1.0, 24).reshape(8, 3)
+    d_dec, d_obj, scd = population_crowding(
+        ranks, pos, counts, f1, OptimizerSettings(), np.random.default_rng(0)
+    )
+    np.testing.assert_array_equal(d_dec, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(d_obj, [0.5, 0.5, 1.0, 0.5, 1.0, 0.5])
+    np.testing.assert_array_equal(scd, [0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+
+
+def test_crossover_assignment_default_thresholds_are_one_half():
+    ranks = np.array([1, 1, 1, 1])
+    d_dec = np.array([0.6, 0.5, 0.6, 0.51])
+    d_obj = np.array([0.6, 0.6, 0.5, 0.51])
+    np.testing.assert_array_equal(
+        crossover_assignment(ranks, d_dec, d_obj), [True, False, False, True]
+    )
+
+
+def test_duplicates_with_shared_coordinates_and_tolerances():
+    """Sets whose HAPS share an x or a y coordinate, in another order, are duplicates (the
+    canonical order sorts by x, then y, then z); a zero tolerance still finds exact clones;
+    a difference of half the tolerance is a duplicate, of three times it is not."""
+    a = np.array([[0.1, 0.2, 0.3], [0.1, 0.5, 0.3], [0.4, 0.2, 0.3]])
+    ref = a[None]
+    new = a[[2, 1, 0]][None]
+    np.testing.assert_array_equal(duplicate_mask([3], new, [3], ref), [True])
+    np.testing.assert_array_equal(duplicate_mask([3], new, [3], ref, tol=0.0), [True])
+    tol = 1e-6
+    near = new.copy()
+    near[0, 0, 1] += 0.5 * tol
+    far = new.copy()
+    far[0, 0, 1] += 3.0 * tol
+    np.testing.assert_array_equal(
+        duplicate_mask([3, 3], np.concatenate([near, far]), [3], ref, tol=tol), [True, False]
+    )
+    # the default tolerance is tight: a micrometre in normalised units is not a duplicate
+    np.testing.assert_array_equal(duplicate_mask([3], far, [3], ref), [False])
+
+
+def test_refusals_name_the_bad_argument():
+    with pytest.raises(ValueError, match=r"^objectives must be \(P, M\)$"):
+        fast_non_dominated_sort(np.array([1.0, 2.0]))
+    pos, counts = np.zeros((2, 1, 3)), np.array([1, 1])
+    with pytest.raises(ValueError, match="^unknown aggregation 'median'$"):
+        annd_matrix(pos, counts, "median")
+    with pytest.raises(ValueError, match="^unknown aggregation 'median'$"):
+        objective_crowding(np.array([[1.0, 2.0], [2.0, 1.0]]), None, "median")
+    d = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 1.5], [2.0, 1.5, 0.0]])
+    with pytest.raises(ValueError, match="^unknown rule 'furthest'$"):
+        decision_crowding(d, "furthest")
+    with pytest.raises(ValueError, match="^empty population$"):
+        elite_index(np.array([]), np.array([], dtype=int), 20.0)

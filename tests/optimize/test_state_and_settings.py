@@ -1,0 +1,88 @@
+"""The run state's dict form and the settings a run configuration gives (docs/search.md Sec. 6).
+
+A state loaded from (or written to) a dict shares nothing with it that could change under it;
+a record written before the count histogram existed still loads; a dict of another format is
+refused with its sentence; the preset switches a configuration sets override the preset's.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hapsplan.optimize import ASDNSGA2, GenerationRecord, OptimizerSettings, OptimizerState
+from hapsplan.region import HapsRegion
+
+REGION = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
+
+
+def _objective(haps, active):
+    n = active.sum(axis=1)
+    return 40.0 / n + np.abs(haps[..., 0]).sum(axis=1) / (1e5 * n)
+
+
+def _state() -> OptimizerState:
+    settings = OptimizerSettings(population=6, count_max=3, generations=1)
+    return ASDNSGA2(_objective, REGION, settings, seed=2).initialize()
+
+
+def test_state_dict_round_trip_shares_no_mutable_rng_state():
+    state = _state()
+    data = state.to_dict()
+    before = json.dumps(state.to_dict())
+    # changing the written dict's generator state leaves the state alone ...
+    data["rng_state"]["state"]["state"] += 1
+    assert json.dumps(state.to_dict()) == before
+    # ... and a state loaded from a dict does not follow later changes of that dict
+    data = json.loads(before)
+    loaded = OptimizerState.from_dict(data)
+    data["rng_state"]["state"]["state"] += 1
+    assert json.dumps(loaded.to_dict()) == before
+
+
+def test_state_from_a_dict_of_another_format_is_refused():
+    data = _state().to_dict()
+    data["format"] = "hapsplan.optimizer_state/0"
+    with pytest.raises(
+        ValueError, match="^not an optimizer state of format hapsplan.optimizer_state/1$"
+    ):
+        OptimizerState.from_dict(data)
+
+
+def test_a_record_without_a_count_histogram_loads_with_an_empty_one():
+    data = _state().history[0].to_dict()
+    del data["count_histogram"]
+    record = GenerationRecord.from_dict(data)
+    assert record.count_histogram == {}
+    assert record.lowest_f1_by_count == _state().history[0].lowest_f1_by_count
+
+
+def test_configured_preset_switches_override_the_preset():
+    from hapsplan.config import RunConfig
+
+    config = RunConfig.model_validate(
+        {
+            "optimizer": {
+                "preset": "paper",
+                "mutation": "per_gene",
+                "eliminate_duplicates": True,
+                "count_step_prob": 0.25,
+            }
+        }
+    )
+    s = OptimizerSettings.from_config(config)
+    assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == ("per_gene", True, 0.25)
+    config = RunConfig.model_validate(
+        {
+            "optimizer": {
+                "preset": "robust",
+                "mutation": "per_pair",
+                "eliminate_duplicates": False,
+                "count_step_prob": 0.0,
+            }
+        }
+    )
+    s = OptimizerSettings.from_config(config)
+    assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == ("per_pair", False, 0.0)
