@@ -1,0 +1,172 @@
+"""The engine's switches and bookkeeping on small runs (paper Alg. 1; docs/search.md Sec. 4-6).
+
+Initial counts (uniform and stratified, away from N_min = 1); the crossover probability and
+the crossover-type switches with their pair semantics, against the shares they imply; an odd
+population; duplicate retries that give up; the fresh positions drawn in batches; a callback
+that stops at initialisation; each refusal's sentence.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hapsplan.optimize import ASDNSGA2, OptimizerSettings
+from hapsplan.optimize.engine import _FreshPositions
+from hapsplan.region import HapsRegion
+
+REGION = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
+
+
+def _objective(haps, active):
+    """Decreases with the count; a small term in the positions breaks ties."""
+    n = active.sum(axis=1)
+    return 40.0 / np.sqrt(n) + np.abs(haps[..., :2]).sum(axis=(1, 2)) / (1e5 * n)
+
+
+def _band(k: int, n: int, p: float) -> bool:
+    return abs(k / n - p) < 4.0 * math.sqrt(p * (1.0 - p) / n)
+
+
+@pytest.mark.parametrize("mode", ["uniform", "stratified"])
+def test_initial_counts_cover_the_count_range(mode):
+    """Stratified: each of the counts 2..6 exactly 40 times in 200; uniform: i.i.d. over
+    2..6 inclusive (chi-square), both bounds present."""
+    s = OptimizerSettings(population=200, count_min=2, count_max=6, init_counts=mode)
+    state = ASDNSGA2(_objective, REGION, s, seed=3).initialize()
+    freq = np.bincount(state.counts, minlength=8)
+    assert freq[:2].sum() == 0 and freq[7:].sum() == 0
+    if mode == "stratified":
+        np.testing.assert_array_equal(freq[2:7], [40] * 5)
+    else:
+        assert np.all(freq[2:7] > 0) and stats.chisquare(freq[2:7]).pvalue > 1e-3
+    active = np.arange(6)[None, :] < state.counts[:, None]
+    assert REGION.contains(state.positions[active], tol_m=0.0).all()
+
+
+@pytest.mark.parametrize(("p_c", "share"), [(0.0, 0.0), (1.0, 1.0), (0.5, 0.5)])
+def test_crossover_probability_is_the_share_of_crossed_pairs(p_c, share):
+    s = OptimizerSettings(population=40, generations=8, crossover_probability=p_c)
+    hist = ASDNSGA2(_objective, REGION, s, seed=4).run().history[1:]
+    crossed = sum(r.crossover_children for r in hist) // 2
+    pairs = 20 * len(hist)
+    if share in (0.0, 1.0):
+        assert crossed == share * pairs
+    else:
+        assert _band(crossed, pairs, share)
+
+
+@pytest.mark.parametrize(
+    ("semantics", "share"), [("per_parent", 0.5), ("both", 0.25), ("either", 0.75)]
+)
+def test_random_crossover_types_combine_by_the_pair_semantics(semantics, share):
+    """A fair coin per parent: each child SBX with probability 1/2 (its own parent's coin),
+    both children with 1/4 (both coins), or with 3/4 (either coin); with "both" and "either"
+    the two children of a pair share the operator, so SBX children come in pairs."""
+    s = OptimizerSettings(
+        population=40,
+        generations=10,
+        crossover="random",
+        pair_semantics=semantics,
+        crossover_probability=1.0,
+    )
+    hist = ASDNSGA2(_objective, REGION, s, seed=5).run().history[1:]
+    sbx = sum(r.sbx_children for r in hist)
+    children = sum(r.crossover_children for r in hist)
+    assert children == 40 * len(hist)
+    if semantics == "per_parent":
+        assert _band(sbx, children, share)
+    else:
+        assert all(r.sbx_children % 2 == 0 for r in hist)
+        assert _band(sbx // 2, children // 2, share)
+    assert all(r.sbx_fraction == r.sbx_children / r.crossover_children for r in hist)
+
+
+def test_an_odd_population_makes_as_many_children_as_members():
+    s = OptimizerSettings(population=7, generations=4, crossover_probability=1.0)
+    calls = []
+
+    def objective(haps, active):
+        calls.append(len(active))
+        return _objective(haps, active)
+
+    res = ASDNSGA2(objective, REGION, s, seed=6).run()
+    assert calls == [7] * 5 and res.evaluations == 35
+    assert res.state.counts.shape == (7,) and res.state.positions.shape == (7, 8, 3)
+    assert all(r.crossover_children == 8 for r in res.history[1:])  # four pairs crossed
+
+
+def test_duplicates_kept_when_there_are_no_retries():
+    """Identical parents (the count range is one count, every HAPS on the same point) and no
+    crossover or mutation: every child is a clone; with zero retries all are kept, with
+    retries they are re-mated (and remain clones) until the retries run out."""
+
+    def clones_objective(haps, active):
+        return np.full(len(active), 30.0)
+
+    s = OptimizerSettings(
+        population=6,
+        generations=1,
+        count_min=2,
+        count_max=2,
+        crossover_probability=0.0,
+        mutation_probability=0.0,
+        eliminate_duplicates=True,
+        duplicate_retries=0,
+    )
+    opt = ASDNSGA2(clones_objective, REGION, s, seed=7)
+    state = opt.initialize()
+    state.positions[:] = state.positions[0, 0]
+    record = opt.step(state).history[-1]
+    assert (record.duplicates_replaced, record.duplicates_kept) == (0, 6)
+    s2 = OptimizerSettings(**{**s.to_dict(), "duplicate_retries": 3})
+    opt2 = ASDNSGA2(clones_objective, REGION, s2, seed=7)
+    state2 = opt2.initialize()
+    state2.positions[:] = state2.positions[0, 0]
+    record = opt2.step(state2).history[-1]
+    assert (record.duplicates_replaced, record.duplicates_kept) == (18, 6)
+
+
+def test_fresh_positions_come_in_batches_and_are_never_reused():
+    rng = np.random.default_rng(8)
+    fresh = _FreshPositions(REGION, rng, batch=8)
+    parts = [fresh(3), fresh(20), fresh(0), fresh(5)]
+    assert [len(p) for p in parts] == [3, 20, 0, 5]
+    pts = np.concatenate(parts)
+    assert REGION.contains(pts, tol_m=0.0).all()
+    assert len(np.unique(pts, axis=0)) == len(pts)
+
+
+def test_a_callback_can_stop_at_initialisation():
+    s = OptimizerSettings(population=6, generations=5)
+    seen = []
+    res = ASDNSGA2(_objective, REGION, s, seed=9).run(callback=lambda st: seen.append(st) or True)
+    assert len(seen) == 1 and res.state.generation == 0 and len(res.history) == 1
+    # a finished state runs no further generation
+    done = ASDNSGA2(_objective, REGION, OptimizerSettings(population=6, generations=0), seed=9)
+    assert done.run().state.generation == 0
+
+
+def test_engine_refusals():
+    s = OptimizerSettings(population=6, generations=2)
+    bad = ASDNSGA2(lambda haps, active: np.zeros(3), REGION, s, seed=0)
+    with pytest.raises(ValueError, match=r"^objective returned shape \(3,\), expected \(6,\)$"):
+        bad.initialize()
+    opt = ASDNSGA2(_objective, REGION, s, seed=0)
+    state = opt.initialize()
+    other = ASDNSGA2(_objective, REGION, OptimizerSettings(population=6, generations=9), seed=0)
+    assert other.step(state).generation == 1  # only the budget differs: accepted
+    short = ASDNSGA2(_objective, REGION, OptimizerSettings(population=8, generations=2), seed=0)
+    with pytest.raises(ValueError, match="^state was produced with different optimizer settings$"):
+        short.step(state)
+    wrong = opt.initialize()
+    wrong.positions = wrong.positions[:, :4]
+    with pytest.raises(ValueError, match="^state population does not match the settings' shapes$"):
+        opt.step(wrong)
+    wrong = opt.initialize()
+    wrong.f1 = wrong.f1[:5]
+    with pytest.raises(ValueError, match="^state f1 does not match the population size$"):
+        opt.step(wrong)
