@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
@@ -107,3 +108,244 @@ def test_almanac_agrees_with_13_day_old_tle(almanac):
     assert vis.sum() >= 6
     assert sep_deg[vis].max() < 0.15
     assert np.abs(aa[vis, 1] - el_t[vis]).max() < 0.15
+
+
+def _yuma_records(text: str) -> list[dict[str, float]]:
+    """The records of a YUMA file as {first word of the label: value}, parsed by hand."""
+    records: list[dict[str, float]] = []
+    for line in text.splitlines():
+        if line.startswith("*"):
+            records.append({})
+        elif ":" in line:
+            label, value = line.split(":", 1)
+            records[-1][label.split("(")[0].strip().lower()] = float(value)
+    return records
+
+
+def _table_20_iv_almanac(rec: dict[str, float], tk: float) -> np.ndarray:
+    """IS-GPS-200 Table 20-IV with only the almanac's Keplerian terms, as a scalar loop."""
+    mu, we = 3.986005e14, 7.2921151467e-5
+    a = rec["sqrt"] ** 2
+    e = rec["eccentricity"]
+    mk = rec["mean anom"] + math.sqrt(mu / a**3) * tk
+    ek = mk
+    for _ in range(60):  # fixed-point iteration, contraction factor e
+        ek = mk + e * math.sin(ek)
+    nu = math.atan2(math.sqrt(1 - e * e) * math.sin(ek), math.cos(ek) - e)
+    phi = nu + rec["argument of perigee"]
+    r = a * (1 - e * math.cos(ek))
+    om = (
+        rec["right ascen at week"]
+        + (rec["rate of right ascen"] - we) * tk
+        - we * rec["time of applicability"]
+    )
+    inc = rec["orbital inclination"]
+    xp, yp = r * math.cos(phi), r * math.sin(phi)
+    return np.array(
+        [
+            xp * math.cos(om) - yp * math.cos(inc) * math.sin(om),
+            xp * math.sin(om) + yp * math.cos(inc) * math.cos(om),
+            yp * math.sin(inc),
+        ]
+    )
+
+
+@pytest.mark.parametrize("hours", [0.0, 5.5, -30.0, 24.0 * 12])
+def test_almanac_matches_table_20_iv_worked_as_a_scalar_loop(almanac, hours):
+    """Every healthy satellite against the almanac algorithm coded here from IS-GPS-200.
+
+    Time by hand: toa = GPS week 149 + 2 x 1024 = 2197, second 405 504, and GPS time is UTC
+    + 18 s in 2022, so tk = (t_UTC + 18 s) - (1980-01-06 + 2197 weeks + 405 504 s). Same
+    equations, so agreement to rounding (< 1 mm); one leap second would be 3.9 km.
+    """
+    records = [r for r in _yuma_records(YUMA.read_text()) if r["health"] == 0]
+    assert [int(r["id"]) for r in records] == list(almanac.prns)
+    toa_gpst = datetime(1980, 1, 6, tzinfo=UTC) + timedelta(weeks=2197, seconds=405504)
+    t_utc = toa_gpst - timedelta(seconds=18) + timedelta(hours=hours)
+    tk = (t_utc + timedelta(seconds=18) - toa_gpst).total_seconds()
+    got = almanac.at(t_utc)
+    ref = np.array([_table_20_iv_almanac(r, tk) for r in records])
+    assert got.ids == tuple(f"G{int(r['id']):02d}" for r in records)
+    assert got.names == tuple(f"GPS PRN {int(r['id']):02d}" for r in records)
+    assert np.linalg.norm(got.ecef_m - ref, axis=1).max() < 1e-3
+
+
+def _records_text(n: int = 2, **changes: dict[int, str]) -> str:
+    """The first n records of the fixture, with some lines of some records replaced."""
+    blocks = YUMA.read_text().strip().split("\n\n")[:n]
+    out = []
+    for k, block in enumerate(blocks):
+        lines = block.splitlines()
+        for label, per_record in changes.items():
+            if k in per_record:
+                idx = next(j for j, ln in enumerate(lines) if ln.lower().startswith(label))
+                lines[idx] = per_record[k]
+        out.append("\n".join(lines))
+    return "\n\n".join(out) + "\n"
+
+
+def _write(tmp_path, text: str, name: str = "alm.txt"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_yuma_refusals_are_one_exact_sentence(tmp_path):
+    long_line = "this is a line of some other file, far longer than forty characters"
+    cases = [
+        (
+            "ID:                         01\n",
+            ": line 1: not a YUMA almanac line ('ID:                         01').",
+        ),
+        (long_line + "\n", f": line 1: not a YUMA almanac line ({long_line[:40]!r})."),
+        (_records_text(1, week={0: "Weak:  149"}), ": line 14: unknown YUMA field 'Weak'."),
+        (
+            _records_text(1, week={0: "week:  149: 3"}),
+            ": line 14: cannot read '149: 3' as a number.",
+        ),
+        ("\n   \n", " contains no YUMA almanac records."),
+        (
+            _records_text(2, week={1: ""}, eccentricity={1: ""}),
+            ": line 16: almanac record lacks e, week.",
+        ),
+        (_records_text(1, health={0: "Health:  063"}), " has no healthy satellites."),
+    ]
+    for text, message in cases:
+        path = _write(tmp_path, text)
+        with pytest.raises(ValueError) as info:
+            AlmanacConstellation.from_yuma(path)
+        assert str(info.value) == f"{path}{message}", text
+
+
+def test_yuma_week_forms_and_the_source_they_give(tmp_path):
+    """A file with full weeks (>= 1024, from week 1024 on) is taken as it is; 10-bit weeks take
+    the given rollover, one fixed from a reference epoch, or one resolved per epoch."""
+    two = _records_text(2, week={0: "week:  1024", 1: "week:  1025"})
+    full = AlmanacConstellation.from_yuma(_write(tmp_path, two, "full.txt"))
+    assert full.full_weeks == (1024, 1025) and not full.rollover_from_epoch
+    assert (
+        full.source
+        == "YUMA almanac full.txt (GPS week 1024, full week in file, toa 405504 s; 2 sats)"
+    )
+    text = _records_text(
+        3,
+        week={1: "week:  150"},
+        **{"time of applicability": {0: "Time of Applicability(s):  61440.0000"}},
+        health={2: "Health:  063"},
+    )
+    path = _write(tmp_path, text, "mixed.txt")
+    given = AlmanacConstellation.from_yuma(path, week_rollover=0)
+    assert given.full_weeks == (149, 150)
+    assert given.source == (
+        "YUMA almanac mixed.txt (GPS week 149, week_rollover=0, toa 61440 s; 2 sats; "
+        "unhealthy PRNs left out: 03)"
+    )
+    ref = AlmanacConstellation.from_yuma(path, reference_utc=datetime(2022, 3, 1, tzinfo=UTC))
+    assert ref.full_weeks == (2197, 2198)
+    assert ref.source == (
+        "YUMA almanac mixed.txt (GPS week 2197, rollover 2 from 2022-03-01, toa 61440 s; "
+        "2 sats; unhealthy PRNs left out: 03)"
+    )
+    lazy = AlmanacConstellation.from_yuma(path)
+    assert lazy.source == (
+        "YUMA almanac mixed.txt (GPS week 149 mod 1024, rollover resolved from the epoch, "
+        "toa 61440 s; 2 sats; unhealthy PRNs left out: 03)"
+    )
+    kept = AlmanacConstellation.from_yuma(path, week_rollover=2, include_unhealthy=True)
+    assert kept.prns == (1, 2, 3) and kept.unhealthy_prns == ()
+    assert kept.source.endswith("toa 61440 s; 3 sats)")
+    healthy = AlmanacConstellation.from_yuma(_write(tmp_path, _records_text(2), "ok.txt"), 2)
+    assert healthy.unhealthy_prns == ()
+    assert healthy.source.endswith("(GPS week 2197, week_rollover=2, toa 405504 s; 2 sats)")
+    sick = _records_text(3, health={0: "Health:  063", 2: "Health:  001"})
+    two_bad = AlmanacConstellation.from_yuma(_write(tmp_path, sick, "sick.txt"), 2)
+    assert two_bad.unhealthy_prns == (1, 3) and two_bad.source.endswith(
+        "1 sats; unhealthy PRNs left out: 01, 03)"
+    )
+
+
+def test_lazy_almanac_keeps_its_source_and_unhealthy_list_when_resolved(almanac):
+    lazy = load_constellation("almanac", YUMA)
+    with pytest.raises(ValueError) as info:
+        _ = lazy.toa_utc
+    assert str(info.value) == (
+        f"the week rollover of {lazy.source} is resolved from the epoch; "
+        "call resolved_at(epoch_utc) first."
+    )
+    fixed = lazy.resolved_at(datetime(2022, 2, 18, tzinfo=UTC))
+    assert fixed.source == lazy.source and fixed.unhealthy_prns == (11,)
+    assert (
+        not fixed.rollover_from_epoch
+        and fixed.resolved_at(datetime(2002, 1, 1, tzinfo=UTC)) is fixed
+    )
+    sats = almanac.at(almanac.toa_utc)
+    assert sats.source == almanac.source
+    far = almanac.toa_utc + timedelta(days=31)
+    with pytest.raises(ValueError) as info:
+        almanac.at(far)
+    assert str(info.value) == (
+        f"epoch {far.isoformat()} is more than 30 days from the time of applicability of "
+        f"{almanac.source} (2022-02-17 16:38 UTC); almanac orbits degrade with age, so use an "
+        "almanac near the epoch."
+    )
+
+
+def _elements(m: int = 2, **over) -> dict:
+    """Almanac elements of the first m fixture satellites, some replaced."""
+    rec = [r for r in _yuma_records(YUMA.read_text())][:m]
+    el = {
+        "prns": [int(r["id"]) for r in rec],
+        "full_week": [2197] * m,
+        "toa_s": [r["time of applicability"] for r in rec],
+        "e": [r["eccentricity"] for r in rec],
+        "i_rad": [r["orbital inclination"] for r in rec],
+        "omega_dot_rad_s": [r["rate of right ascen"] for r in rec],
+        "sqrt_a": [r["sqrt"] for r in rec],
+        "omega0_rad": [r["right ascen at week"] for r in rec],
+        "arg_perigee_rad": [r["argument of perigee"] for r in rec],
+        "m0_rad": [r["mean anom"] for r in rec],
+        "source": "test",
+    }
+    el.update(over)
+    return el
+
+
+def test_almanac_element_limits_at_their_edges(almanac):
+    """e in [0, 0.95] (both ends accepted), sqrt(A) > 0, finite fields, 10-bit lazy weeks."""
+    one = AlmanacConstellation(**_elements(1))
+    assert one.prns == (1,) and len(one.at(almanac.toa_utc)) == 1
+    np.testing.assert_array_equal(
+        one.at(almanac.toa_utc).ecef_m[0], almanac.at(almanac.toa_utc).ecef_m[0]
+    )
+    for e in (0.0, 0.95):
+        AlmanacConstellation(**_elements(2, e=[e, 0.01]))
+    AlmanacConstellation(**_elements(2, sqrt_a=[1.0, 5153.6]))
+    AlmanacConstellation(**_elements(2, full_week=[1023, 0], rollover_from_epoch=True))
+    cases = [
+        (_elements(0), "an almanac needs at least one satellite."),
+        (_elements(2, e=[0.01, -1e-9]), "almanac eccentricities must lie in [0, 0.95]."),
+        (_elements(2, e=[0.9500001, 0.01]), "almanac eccentricities must lie in [0, 0.95]."),
+        (_elements(2, sqrt_a=[5153.6, 0.0]), "almanac sqrt(A) must be positive."),
+        (_elements(2, sqrt_a=[-5153.6, 5153.6]), "almanac sqrt(A) must be positive."),
+        (_elements(2, m0_rad=[0.0, float("nan")]), "almanac field m0_rad has non-finite values."),
+        (_elements(2, toa_s=[float("inf"), 0.0]), "almanac field toa_s has non-finite values."),
+        (
+            _elements(2, full_week=[149, 1024], rollover_from_epoch=True),
+            "rollover_from_epoch needs 10-bit weeks (0-1023).",
+        ),
+    ]
+    for kwargs, message in cases:
+        with pytest.raises(ValueError) as info:
+            AlmanacConstellation(**kwargs)
+        assert str(info.value) == message
+
+
+def test_week_rollover_zero_is_the_first_gps_epoch():
+    zero = AlmanacConstellation.from_yuma(YUMA, week_rollover=0)
+    assert set(zero.full_weeks) == {149}
+    # 1980-01-06 + 149 weeks + 405 504 s = Thursday 1982-11-18 16:38:24 GPST; GPS time was
+    # then 2 s ahead of UTC (leap seconds of 1981-07-01 and 1982-07-01)
+    assert zero.toa_utc == datetime(1982, 11, 18, 16, 38, 22, tzinfo=UTC)
+    with pytest.raises(ValueError) as info:
+        AlmanacConstellation.from_yuma(YUMA, week_rollover=-1)
+    assert str(info.value) == "week_rollover must be >= 0, got -1."
