@@ -208,3 +208,178 @@ def test_kepler_only_almanac_of_the_same_record_agrees(tmp_path):
         assert len(d_m) == 8  # the healthy 00:00 records of the fixture
         assert d_m.max() < tol_m
         assert d_m.min() > 10.0
+
+
+def _nav(tmp_path, header, blocks, name="nav.rnx"):
+    return write_records(tmp_path / name, header, blocks)
+
+
+def _same_positions(a: RinexNavConstellation, b: RinexNavConstellation, epoch: datetime) -> None:
+    sa, sb = a.at(epoch), b.at(epoch)
+    assert sa.ids == sb.ids
+    np.testing.assert_array_equal(sa.ecef_m, sb.ecef_m)
+
+
+def test_rinex_reads_lowercase_exponents_blank_lines_and_version_3_00(tmp_path):
+    """Spellings the formats allow: 'd' exponents (Fortran D format in either case), blank
+    lines between records, and RINEX 3.00 (the first version 3) laid out like 3.03."""
+    epoch = datetime(2015, 10, 7, 1, tzinfo=UTC)
+    header, blocks, _ = split_rinex(read(BRDC_2015))
+    lower = [[ln.replace("D", "d") for ln in b] for b in blocks]
+    _same_positions(
+        RinexNavConstellation.from_file(_nav(tmp_path, header, lower)), brdc_of(), epoch
+    )
+    spaced = [b + [""] for b in blocks]
+    _same_positions(
+        RinexNavConstellation.from_file(_nav(tmp_path, header, spaced)), brdc_of(), epoch
+    )
+    header3, blocks3, _ = split_rinex(read(ELKO_2018))
+    v300 = [header3[0].replace("     3.03", "     3.00", 1)] + header3[1:]
+    first = RinexNavConstellation.from_file(_nav(tmp_path, v300, blocks3))
+    assert first.source.startswith("RINEX 3 nav nav.rnx (")
+    _same_positions(first, RinexNavConstellation.from_file(ELKO_2018), ELKO_EPOCH)
+
+
+def brdc_of() -> RinexNavConstellation:
+    return RinexNavConstellation.from_file(BRDC_2015)
+
+
+def test_rinex_two_digit_years_pivot_at_1980(tmp_path):
+    """RINEX 2 years 80-99 are 1980-1999, 00-79 are 2000-2079 (RINEX 2.11, 6.4)."""
+    header, blocks, _ = split_rinex(read(BRDC_2015))
+    g1 = blocks[0]
+    for yy, year in (("99", 1999), ("80", 1980), ("79", 2079), ("00", 2000)):
+        moved = [g1[0][:3] + yy + g1[0][5:]] + g1[1:]
+        cons = RinexNavConstellation.from_file(_nav(tmp_path, header, [moved]))
+        # the toe's week follows the record's own epoch (toc), so it moves with the year
+        assert abs(cons.validity_utc[0] - datetime(year, 10, 7, tzinfo=UTC)) < timedelta(days=4)
+
+
+def test_rinex_prn_columns(tmp_path):
+    """RINEX 2 PRNs take columns 1-2 ("12" is G12); RINEX 3 ids columns 1-3 ("C01")."""
+    header, blocks, _ = split_rinex(read(BRDC_2015))
+    renamed = ["12" + blocks[0][0][2:]] + blocks[0][1:]
+    cons = RinexNavConstellation.from_file(_nav(tmp_path, header, [renamed, blocks[2]]))
+    assert cons.satellite_ids == ("G02", "G12")
+    epoch = datetime(2015, 10, 7, 0, 30, tzinfo=UTC)
+    np.testing.assert_array_equal(
+        cons.at(epoch).ecef_m[1], brdc_of().at(epoch).ecef_m[0]
+    )  # G12 flies G01's orbit
+
+
+def test_rinex_skips_qzss_sbas_navic_and_unhealthy_glonass(tmp_path):
+    header, blocks, v3 = split_rinex(read(ELKO_2018))
+    gps = next(b for b in blocks if b[0].startswith("G09"))
+    glo = next(b for b in blocks if b[0].startswith("R01"))
+    qzss = ["J01" + gps[0][3:]] + gps[1:]
+    sbas = ["S20" + gps[0][3:]] + gps[1:4]
+    navic = ["I02" + gps[0][3:]] + gps[1:]
+    sick = [glo[0], glo[1][:61] + " 1.000000000000E+00"] + glo[2:]
+    assert block_values(sick, v3)[6] == 1.0
+    extra = [qzss, sbas, qzss, navic, sick]
+    cons = RinexNavConstellation.from_file(_nav(tmp_path, header, extra + blocks))
+    assert cons.skipped == {
+        "QZSS records": 2,
+        "SBAS records": 1,
+        "NavIC records": 1,
+        "unhealthy records": 5,
+    }
+    assert "; skipped 2 QZSS records, 1 SBAS records, 1 NavIC records, 5 unhealthy records)" in (
+        cons.source
+    )
+    assert cons.satellite_ids == RinexNavConstellation.from_file(ELKO_2018).satellite_ids
+
+
+def test_rinex_refusals_are_one_exact_sentence(tmp_path):
+    header2, blocks2, _ = split_rinex(read(BRDC_2015))
+    header3, blocks3, _ = split_rinex(read(ELKO_2018))
+    g1 = blocks2[0]
+    r01 = next(b for b in blocks3 if b[0].startswith("R01"))
+    bad_number = g1[:2] + [g1[2][:3] + "-0.34x422855854D-05" + g1[2][22:]] + g1[3:]
+    bad_head = [g1[0][:22] + " 0.187x28668141D-05" + g1[0][41:]] + g1[1:]
+    misaligned = blocks3[0][:1] + [blocks3[0][1][2:]] + blocks3[0][2:]
+    long_junk = "this is not a navigation record line at all, no"
+    n0 = len(header2) + 1  # the first record line
+    m0 = len(header3) + 1
+    cases = [
+        (header2, [bad_number], f"line {n0 + 2}: cannot read '-0.34x422855854D-05' as a number."),
+        (header2, [bad_head], f"line {n0}: cannot read '0.187x28668141D-05' as a number."),
+        (
+            header2,
+            [g1, [long_junk]],
+            f"line {n0 + 8}: not a navigation record line ({long_junk[:30]!r}).",
+        ),
+        (
+            header3,
+            [misaligned],
+            f"line {m0 + 1}: not a navigation record line ({misaligned[1][:30]!r}).",
+        ),
+        (header2, [], "contains no navigation records."),
+        (
+            header3,
+            [["X01" + blocks3[0][0][3:]] + blocks3[0][1:]],
+            f"line {m0}: unknown satellite system 'X'.",
+        ),
+        (
+            header2,
+            [[g1[0][:3] + "15 1x  7" + g1[0][11:]] + g1[1:]],
+            f"line {n0}: cannot read the record epoch.",
+        ),
+        (
+            header2,
+            [[g1[0][:3] + "15 13  7" + g1[0][11:]] + g1[1:]],
+            f"line {n0}: invalid record epoch.",
+        ),
+        (header3, [r01[:3]], f"line {m0}: GLONASS record has under 4 lines."),
+        (
+            header3,
+            [r01[:3] + ["    " + " " * 19 + r01[3][23:]]],
+            f"line {m0}: GLONASS record lacks its state vector.",
+        ),
+        (header2, [g1[:6]], f"line {n0}: GPS record has under 7 lines."),
+    ]
+    for header, blocks, message in cases:
+        path = _nav(tmp_path, header, blocks)
+        with pytest.raises(ValueError) as info:
+            RinexNavConstellation.from_file(path)
+        assert str(info.value) == f"{path}: {message}", message
+    v4 = ["     4.00           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE"]
+    obs = ["     3.03           O: OBSERVATION DATA M: MIXED            RINEX VERSION / TYPE"]
+    unreadable = [
+        "     x.yz           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE"
+    ]
+    for head, message in (
+        (v4 + header3[1:], ": RINEX 4.0 navigation files are not supported."),
+        (
+            obs + header3[1:],
+            ": RINEX file type 'O' is not supported (only 'N' navigation: RINEX 2 GPS or "
+            "RINEX 3 mixed).",
+        ),
+        (unreadable + header3[1:], ": line 1: cannot read the RINEX version."),
+        (header3[:-1], ": no 'END OF HEADER' line."),
+    ):
+        path = _nav(tmp_path, head, blocks3[:1])
+        with pytest.raises(ValueError) as info:
+            RinexNavConstellation.from_file(path)
+        assert str(info.value) == f"{path}{message}", message
+
+
+def test_rinex_select_keeps_records_sources_skips_and_age_limits(tmp_path):
+    """select over a mixed file equals the file cut to those systems, and keeps its limits."""
+    header, blocks, _ = split_rinex(read(ELKO_2018))
+    elko = RinexNavConstellation.from_file(ELKO_2018, max_age_s={"GPS": 1000.0})
+    kept = elko.select(["GLO", "GPS"])
+    cut = RinexNavConstellation.from_file(
+        _nav(tmp_path, header, [b for b in blocks if b[0][0] in "GR"]), max_age_s={"GPS": 1000.0}
+    )
+    assert kept.satellite_ids == cut.satellite_ids
+    assert set(kept.systems) == {"GPS", "GLO"}
+    assert kept.source == elko.source and kept.skipped == elko.skipped
+    for epoch in (ELKO_EPOCH, ELKO_EPOCH + timedelta(minutes=40)):
+        _same_positions(kept, cut, epoch)
+    glo_only = elko.select("GLO")
+    assert set(glo_only.systems) == {"GLO"}
+    _same_positions(glo_only, cut.select("GLO"), ELKO_EPOCH)
+    # the 1000 s GPS limit still holds after select: 40 min from every GPS toe, no GPS left
+    late = kept.at(datetime(2018, 7, 29, 11, 40, tzinfo=UTC))
+    assert late.ids == cut.at(datetime(2018, 7, 29, 11, 40, tzinfo=UTC)).ids
