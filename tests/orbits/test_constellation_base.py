@@ -78,3 +78,46 @@ def test_visible_mask_shapes_and_threshold():
     np.testing.assert_array_equal(mask, el >= 10.0)
     assert visible_mask(rx, np.zeros((0, 3)), 10.0).shape == (2, 0)
     assert visible_mask(WALL_ST_ECEF, sats.ecef_m, -90.0).all()
+
+
+def test_satellite_set_select_keeps_ids_and_source():
+    sats = NominalConstellation.of(["GPS", "GLO"]).at(DEFAULT_EPOCH_UTC)
+    tagged = SatelliteSet(
+        sats.names,
+        sats.systems,
+        sats.ecef_m,
+        sats.epoch_utc,
+        "tagged",
+        [f"X{k}" for k in range(48)],
+    )
+    glo = tagged.select("GLO")
+    assert glo.ids == tuple(f"X{k}" for k in range(24, 48))
+    assert glo.source == "tagged" and glo.epoch_utc == DEFAULT_EPOCH_UTC
+
+
+def test_age_limit_is_inclusive_at_exactly_30_days():
+    """'More than 30 days' is refused: exactly 30 days from the oldest or newest element epoch
+    is still used (docs/orbits.md, "Sources and their age limits")."""
+    tle = default_constellation()
+    first, last = tle.validity_utc
+    assert len(tle.at(last + timedelta(days=30))) == 32
+    assert len(tle.at(first - timedelta(days=30))) == 32
+    for epoch in (
+        last + timedelta(days=30, microseconds=1),
+        first - timedelta(days=30, microseconds=1),
+    ):
+        with pytest.raises(ValueError, match="more than 30 days"):
+            tle.at(epoch)
+
+
+def test_visible_mask_of_one_and_of_no_satellite():
+    sats = default_constellation().at(DEFAULT_EPOCH_UTC)
+    rx = np.stack([WALL_ST_ECEF, lla_to_ecef((-33.9, 151.2, 30.0))])
+    el = look_angles(rx, sats.ecef_m)[..., 1]
+    k = int(np.argmax(el[0]))  # the highest satellite over Wall Street
+    one = visible_mask(rx, sats.ecef_m[k], 10.0)
+    assert one.shape == (2, 1) and one.dtype == bool
+    np.testing.assert_array_equal(one[:, 0], el[:, k] >= 10.0)
+    assert one[0, 0]
+    none = visible_mask(rx, np.zeros((0, 3)), 10.0)
+    assert none.shape == (2, 0) and none.dtype == bool

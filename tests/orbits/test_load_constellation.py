@@ -12,6 +12,7 @@ from hapsplan.orbits import (
     DEFAULT_EPOCH_UTC,
     AlmanacConstellation,
     TleConstellation,
+    default_constellation,
     load_constellation,
 )
 from orbits.orbit_data import ELKO_2018, TLE_2022_GPS, YUMA
@@ -50,3 +51,21 @@ def test_load_constellation_kinds_and_errors(tmp_path: Path):
             load_constellation(kind, path)
         text = str(info.value)
         assert text.endswith(".") and "\n" not in text, text
+
+
+def test_load_constellation_refusal_sentences(tmp_path: Path):
+    with pytest.raises(ValueError) as info:
+        load_constellation(" SP3 ")
+    assert str(info.value) == (
+        "Unknown constellation kind ' SP3 '; expected one of tle, almanac, rinex, nominal."
+    )
+    with pytest.raises(ValueError) as info:
+        load_constellation("Rinex")
+    assert str(info.value) == "The rinex orbit source needs a file path."
+    with pytest.raises(ValueError) as info:
+        load_constellation("nominal", tmp_path)
+    assert str(info.value) == f"A nominal constellation is built from tables, not from {tmp_path}."
+    with pytest.raises(ValueError) as info:
+        load_constellation("tle", tmp_path / "none.txt")
+    assert str(info.value) == f"Orbit file {tmp_path / 'none.txt'} does not exist."
+    assert load_constellation(" TLE ", systems=("gps",)).source == default_constellation().source
