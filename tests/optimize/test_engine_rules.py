@@ -170,3 +170,50 @@ def test_engine_refusals():
     wrong.f1 = wrong.f1[:5]
     with pytest.raises(ValueError, match="^state f1 does not match the population size$"):
         opt.step(wrong)
+
+
+def test_heuristic_thresholds_gate_sbx_on_their_own_distances():
+    """SBX iff rank 1 and ``d_dec > d_dec_threshold`` and ``d_obj > d_obj_threshold``; the
+    crowding distances are non-negative, so a threshold of -1 lets every parent through on
+    that distance and a threshold of 10 none."""
+    fractions = {}
+    for th_dec, th_obj in ((-1.0, -1.0), (10.0, -1.0), (-1.0, 10.0)):
+        s = OptimizerSettings(
+            population=30,
+            generations=6,
+            crossover_probability=1.0,
+            d_dec_threshold=th_dec,
+            d_obj_threshold=th_obj,
+        )
+        hist = ASDNSGA2(_objective, REGION, s, seed=10).run().history[1:]
+        fractions[th_dec, th_obj] = sum(r.sbx_children for r in hist)
+    assert fractions[-1.0, -1.0] > 0
+    assert fractions[10.0, -1.0] == 0 and fractions[-1.0, 10.0] == 0
+
+
+def test_result_lowest_f1_per_count_is_the_minimum_of_each_count():
+    s = OptimizerSettings(population=24, generations=2)
+    res = ASDNSGA2(_objective, REGION, s, seed=11).run()
+    counts, f1 = res.state.counts, res.state.f1
+    expected = {}
+    for c, f in zip(counts.tolist(), f1.tolist(), strict=True):
+        expected[c] = min(expected.get(c, np.inf), f)
+    assert res.lowest_f1_by_count == dict(sorted(expected.items()))
+
+
+def test_projection_counts_the_haps_it_moves():
+    """Two individuals, three active HAPS: one inside the region, two beyond its upper
+    altitude; the projection moves those two (not the one row that holds them)."""
+    s = OptimizerSettings(population=2, count_max=2)
+    opt = ASDNSGA2(_objective, REGION, s, seed=12)
+    inside = REGION.sample(np.random.default_rng(0), 2)
+    pos = np.zeros((2, 2, 3))
+    pos[0, 0] = inside[0]
+    pos[0, 1] = inside[1] + [0.0, 0.0, 50_000.0]
+    pos[1, 0] = inside[1] + [0.0, 0.0, 60_000.0]
+    pos[1, 1] = [1.0, 2.0, 3.0]  # an unused slot: not projected, set to zero
+    out, moved = opt._project(np.array([2, 1]), pos)
+    assert moved == 2
+    np.testing.assert_array_equal(out[0, 0], inside[0])
+    assert REGION.contains(out[[0, 1], [1, 0]], tol_m=1e-6).all()
+    np.testing.assert_array_equal(out[1, 1], [0.0, 0.0, 0.0])

@@ -82,6 +82,23 @@ def test_population_crowding_is_computed_front_by_front():
     np.testing.assert_array_equal(scd, [0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
 
 
+def test_population_crowding_orders_ties_with_the_generator_it_is_given():
+    """One front (1, 3), (1, 3), (1, 3), (3, 1): the tied members' crowding depends on their
+    random order, so different generators give different values (the same one the same)."""
+    f1 = np.array([1.0, 1.0, 1.0, 3.0])
+    counts = np.array([3, 3, 3, 1])
+    ranks = np.ones(4, dtype=np.int64)
+    pos = np.zeros((4, 3, 3))
+    s = OptimizerSettings()
+    seen = set()
+    for seed in range(40):
+        d_obj = population_crowding(ranks, pos, counts, f1, s, np.random.default_rng(seed))[1]
+        again = population_crowding(ranks, pos, counts, f1, s, np.random.default_rng(seed))[1]
+        np.testing.assert_array_equal(d_obj, again)
+        seen.add(tuple(d_obj.tolist()))
+    assert len(seen) > 1
+
+
 def test_crossover_assignment_default_thresholds_are_one_half():
     ranks = np.array([1, 1, 1, 1])
     d_dec = np.array([0.6, 0.5, 0.6, 0.51])
@@ -100,6 +117,11 @@ def test_duplicates_with_shared_coordinates_and_tolerances():
     new = a[[2, 1, 0]][None]
     np.testing.assert_array_equal(duplicate_mask([3], new, [3], ref), [True])
     np.testing.assert_array_equal(duplicate_mask([3], new, [3], ref, tol=0.0), [True])
+    # the same against an earlier new individual, with no reference at all
+    twice = np.concatenate([ref, new])
+    np.testing.assert_array_equal(
+        duplicate_mask([3, 3], twice, [], np.zeros((0, 3, 3)), tol=0.0), [False, True]
+    )
     tol = 1e-6
     near = new.copy()
     near[0, 0, 1] += 0.5 * tol
