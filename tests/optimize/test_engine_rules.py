@@ -65,7 +65,8 @@ def test_crossover_probability_is_the_share_of_crossed_pairs(p_c, share):
 def test_random_crossover_types_combine_by_the_pair_semantics(semantics, share):
     """A fair coin per parent: each child SBX with probability 1/2 (its own parent's coin),
     both children with 1/4 (both coins), or with 3/4 (either coin); with "both" and "either"
-    the two children of a pair share the operator, so SBX children come in pairs."""
+    the two children of a pair share the operator, so SBX children come in pairs (with
+    "per_parent" a generation of 20 pairs has an even number of them with probability 1/2)."""
     s = OptimizerSettings(
         population=40,
         generations=10,
@@ -79,6 +80,8 @@ def test_random_crossover_types_combine_by_the_pair_semantics(semantics, share):
     assert children == 40 * len(hist)
     if semantics == "per_parent":
         assert _band(sbx, children, share)
+        # the two children of a pair draw their own coins: some pairs have one SBX child
+        assert any(r.sbx_children % 2 for r in hist)
     else:
         assert all(r.sbx_children % 2 == 0 for r in hist)
         assert _band(sbx // 2, children // 2, share)
