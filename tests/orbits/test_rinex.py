@@ -383,3 +383,133 @@ def test_rinex_select_keeps_records_sources_skips_and_age_limits(tmp_path):
     # the 1000 s GPS limit still holds after select: 40 min from every GPS toe, no GPS left
     late = kept.at(datetime(2018, 7, 29, 11, 40, tzinfo=UTC))
     assert late.ids == cut.at(datetime(2018, 7, 29, 11, 40, tzinfo=UTC)).ids
+
+
+@pytest.mark.parametrize(
+    "stamp",
+    ["2018 07 29 13 45 00", "2017 01 01 00 00 30", "2016 12 31 23 59 30", "2016 12 31 23 14 45"],
+)
+def test_glonass_record_at_its_own_utc_epoch_is_its_state_vector(tmp_path, stamp):
+    """GLONASS record epochs are UTC (GLONASS ICD 3.3.3, RINEX 3.03 A10): asked for at that
+    UTC instant, the satellite is where the record's X, Y, Z [km] put it, whatever the leap
+    seconds (18 s after 2017-01-01 00:00 UTC, 17 s before), with no integration at all."""
+    header, blocks, v3 = split_rinex(read(ELKO_2018))
+    r01 = next(b for b in blocks if b[0].startswith("R01"))
+    moved = [r01[0][:4] + stamp + r01[0][23:]] + r01[1:]
+    cons = RinexNavConstellation.from_file(_nav(tmp_path, header, [moved]))
+    values = block_values(moved, v3)
+    epoch = datetime(*map(int, stamp.split()), tzinfo=UTC)
+    sats = cons.at(epoch)
+    assert sats.ids == ("R01",)
+    np.testing.assert_array_equal(sats.ecef_m[0], np.array(values[3:12:4]) * 1e3)
+
+
+def test_a_week_number_that_belongs_to_toc_is_moved_to_the_toe_week(tmp_path):
+    """Broadcast week numbers next to a week end may name toc's week rather than toe's; the
+    toe taken is the one within half a week of toc (IS-GPS-200 20.3.3.4.3.1 counts tk within
+    +-302 400 s), so a week field one off gives the same orbit."""
+    header, blocks, v3 = split_rinex(read(BRDC_2015))
+    g1 = blocks[0]
+    assert block_values(g1, v3)[21] == 1865.0
+    for week in (" 0.186400000000D+04", " 0.186600000000D+04"):
+        other = g1[:5] + [g1[5][:41] + week + g1[5][60:]] + g1[6:]
+        assert block_values(other, v3)[21] != 1865.0
+        shifted = RinexNavConstellation.from_file(_nav(tmp_path, header, [other], "w.rnx"))
+        same = RinexNavConstellation.from_file(_nav(tmp_path, header, [g1], "g.rnx"))
+        assert shifted.validity_utc == same.validity_utc
+        _same_positions(shifted, same, datetime(2015, 10, 7, 1, tzinfo=UTC))
+
+
+def test_seven_line_kepler_records_are_enough(tmp_path):
+    """The last broadcast-orbit line (transmission time, fit interval) is not used: a record
+    without it gives the same orbit; one without the health line is refused."""
+    header, blocks, _ = split_rinex(read(BRDC_2015))
+    cut = [b[:7] for b in blocks]
+    _same_positions(
+        RinexNavConstellation.from_file(_nav(tmp_path, header, cut)),
+        brdc_of(),
+        datetime(2015, 10, 7, 1, tzinfo=UTC),
+    )
+
+
+def test_bds_geo_are_c01_to_c05_and_c59_to_c63(tmp_path):
+    """The BDS ICD's GEO PRNs: C01-C05 and C59-C63 take the GEO rotation, C06 and C58 do not
+    (as MEO/IGSO elements, the same record swings by the 5 deg frame tilt)."""
+    header, blocks, _ = split_rinex(C01_RECORD)
+    toe = RinexNavConstellation.from_file(_nav(tmp_path, header, blocks)).validity_utc[0]
+    epoch = toe + timedelta(hours=5)
+    geo = RinexNavConstellation.from_file(_nav(tmp_path, header, blocks)).at(epoch).ecef_m[0]
+    for prn, is_geo in (("05", True), ("59", True), ("63", True), ("06", False), ("58", False)):
+        renamed = [["C" + prn + blocks[0][0][3:]] + blocks[0][1:]]
+        pos = RinexNavConstellation.from_file(_nav(tmp_path, header, renamed)).at(epoch).ecef_m[0]
+        assert (np.linalg.norm(pos - geo) < 1e-6) == is_geo, prn
+
+
+def test_rinex_sources_count_the_records_used_and_skipped(tmp_path):
+    header, blocks, v3 = split_rinex(read(ELKO_2018))
+    assert RinexNavConstellation.from_file(ELKO_2018).source == (
+        "RINEX 3.03 nav ELKO00USA_extract_20180729.rnx.gz (14 GPS, 19 GAL, 10 BDS, 16 GLO "
+        "records; skipped 4 unhealthy records)"
+    )
+    assert (
+        brdc_of().source
+        == "RINEX 2 nav brdc2800_extract.15n (16 GPS records; skipped 1 unhealthy records)"
+    )
+    healthy = [b for b in blocks if b[0][0] in "GE" and block_values(b, v3)[24] == 0]
+    clean = RinexNavConstellation.from_file(_nav(tmp_path, header, healthy, "clean.rnx"))
+    assert clean.skipped == {}
+    assert clean.source == "RINEX 3.03 nav clean.rnx (14 GPS, 19 GAL records)"
+    sick = [b for b in blocks if b[0][0] == "G" and block_values(b, v3)[24] != 0]
+    path = _nav(tmp_path, header, sick, "sick.rnx")
+    with pytest.raises(ValueError) as info:
+        RinexNavConstellation.from_file(path)
+    assert str(info.value) == f"{path}: no usable (healthy GPS/GAL/BDS/GLO) navigation records."
+
+
+def test_rinex_kepler_record_checks(tmp_path):
+    header, blocks, v3 = split_rinex(read(BRDC_2015))
+    g1 = blocks[0]
+    n0 = len(header) + 1
+
+    def with_field(line: int, col: int, text: str) -> list[str]:
+        out = list(g1)
+        out[line] = out[line][:col] + text + out[line][col + 19 :]
+        return out
+
+    e_line, e_col = 2, 3 + 19  # eccentricity: broadcast orbit 2, second field
+    a_line, a_col = 2, 3 + 57  # sqrt(A): broadcast orbit 2, fourth field
+    assert block_values(with_field(e_line, e_col, " 0.960000000000D+00"), v3)[8] == 0.96
+    for record in (
+        with_field(e_line, e_col, " 0.960000000000D+00"),
+        with_field(e_line, e_col, "-0.100000000000D-02"),
+        with_field(a_line, a_col, " 0.000000000000D+00"),
+        with_field(a_line, a_col, "-0.515366233826D+04"),
+    ):
+        path = _nav(tmp_path, header, [record])
+        with pytest.raises(ValueError) as info:
+            RinexNavConstellation.from_file(path)
+        assert str(info.value) == f"{path}: line {n0}: implausible eccentricity or sqrt(A)."
+    for record in (
+        with_field(e_line, e_col, " 0.000000000000D+00"),
+        with_field(e_line, e_col, " 0.950000000000D+00"),
+        with_field(a_line, a_col, " 0.100000000000D+01"),
+    ):
+        RinexNavConstellation.from_file(_nav(tmp_path, header, [record]))
+    path = _nav(tmp_path, header, [with_field(3, 3, " " * 19)])  # toe left blank
+    with pytest.raises(ValueError) as info:
+        RinexNavConstellation.from_file(path)
+    assert str(info.value) == f"{path}: line {n0}: GPS record lacks orbit parameters."
+
+
+def test_rinex_age_limits_given_as_one_number_or_per_system():
+    """max_age_s=1 keeps only the satellites whose toe is within 1 s; system names in any case."""
+    toe_utc = datetime(2015, 10, 7, tzinfo=UTC) - timedelta(seconds=17)  # Wed 00:00 GPST
+    tight = RinexNavConstellation.from_file(BRDC_2015, max_age_s=1.0)
+    assert tight.at(toe_utc).ids == ("G01", "G02", "G03", "G05", "G06", "G07", "G08", "G09")
+    with pytest.raises(ValueError, match="is outside the coverage of"):
+        tight.at(toe_utc + timedelta(seconds=2))
+    per_system = RinexNavConstellation.from_file(BRDC_2015, max_age_s={"gps": 1.0})
+    assert per_system.at(toe_utc).ids == tight.at(toe_utc).ids
+    with pytest.raises(ValueError, match="is outside the coverage of"):
+        per_system.at(toe_utc + timedelta(seconds=2))
+    assert len(brdc_of().at(toe_utc + timedelta(seconds=2))) == 8
