@@ -46,12 +46,20 @@ MODULES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     ),
     "geodesy": (
         ("src/hapsplan/geodesy.py",),
-        ("tests/test_geodesy.py", "tests/validation/test_pyproj.py", "tests/test_mask.py"),
+        (
+            "tests/test_geodesy.py",
+            "tests/test_geodesy_inputs.py",
+            "tests/validation/test_pyproj.py",
+            "tests/test_mask.py",
+        ),
     ),
-    "region": (("src/hapsplan/region.py",), ("tests/test_region.py",)),
+    "region": (
+        ("src/hapsplan/region.py",),
+        ("tests/test_region.py", "tests/test_region_limits.py"),
+    ),
     "visibility": (
         ("src/hapsplan/visibility.py",),
-        ("tests/test_visibility.py", "tests/test_mask.py"),
+        ("tests/test_visibility.py", "tests/test_split_threads.py", "tests/test_mask.py"),
     ),
     "optimize": (("src/hapsplan/optimize/*.py",), ("tests/optimize",)),
     "orbits": (
