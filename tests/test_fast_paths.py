@@ -182,3 +182,131 @@ def test_objective_memo_is_exact_over_several_epochs():
         pick = np.array([7, 25, 7, 19, 0])
         assert sc.mean_crlb_m(haps[pick]).tobytes() == fresh[pick].tobytes()
         assert sc.mean_crlb_m(haps[29:30]).tobytes() == fresh[29:30].tobytes()
+
+
+@pytest.mark.parametrize("n", [*range(1, 20), 24, 64, 127, 128, 129, 200])
+def test_sum_in_numpy_order_is_numpys_sum_of_the_stacked_parts(n):
+    from hapsplan.crlb import sum_in_numpy_order
+
+    rng = np.random.default_rng(100 + n)
+    a = _adversarial(rng, (300, 7, n))
+    a[:5] = -0.0  # rows of negative zeros only
+    parts = [a[..., i] for i in range(n)]
+    assert sum_in_numpy_order(parts).tobytes() == a.sum(-1).tobytes()
+    # parts left out (None) are exact zeros: as +0.0 or -0.0 terms, the same sums
+    gone = rng.random(n) < 0.4
+    gone[rng.integers(n)] = False  # at least one part stays
+    kept = [None if g else p for g, p in zip(gone, parts, strict=True)]
+    for zero in (0.0, -0.0):
+        b = a.copy()
+        b[..., gone] = zero
+        assert sum_in_numpy_order(kept).tobytes() == b.sum(-1).tobytes()
+
+
+def test_fisher_terms_into_out_are_the_terms():
+    from hapsplan.crlb import fisher_terms
+
+    rng = np.random.default_rng(11)
+    ux, uy, uz, w = _adversarial(rng, (4, 60, 70))
+    out = np.empty((10, 60, 70))
+    got = fisher_terms(ux, uy, uz, w, out=out)
+    ref = fisher_terms(ux, uy, uz, w)
+    assert all(np.shares_memory(g, o) for g, o in zip(got, out, strict=True))
+    assert out.tobytes() == np.stack(ref).tobytes()
+
+
+def test_elevation_mask_planes_are_the_einsum_dot_product():
+    from hapsplan import geodesy
+
+    rng = np.random.default_rng(12)
+    for shape in [(37, 100, 8), (100, 31), (5, 100, 1)]:
+        u = rng.standard_normal(shape + (3,))
+        u /= np.linalg.norm(u, axis=-1, keepdims=True)
+        up = rng.standard_normal((shape[-2], 3))
+        up /= np.linalg.norm(up, axis=-1, keepdims=True)
+        sin_el = np.einsum("...nmj,nj->...nm", u, up)  # the formula the rule was written with
+        upb = up[:, None, :]
+        got = geodesy.sin_elevation(u[..., 0], u[..., 1], u[..., 2], *np.moveaxis(upb, -1, 0))
+        assert got.tobytes() == sin_el.tobytes()
+        for mask in (0.0, 10.0, 37.5):
+            # sources right on the mask stay above it, as before
+            on = np.sin(np.radians(mask))
+            u2 = u.copy()
+            u2[..., 0, :] = 0.0
+            u2[..., 0, 2] = on / up[0, 2]
+            ref = np.einsum("...nmj,nj->...nm", u2, up) >= on
+            assert np.array_equal(geodesy.above_elevation_mask(u2, up, mask), ref)
+
+
+def test_los_segments_are_los_pairs():
+    from hapsplan.scenario import Scenario
+    from hapsplan.visibility import los_pairs, los_segments
+
+    sc = Scenario.wall_street(receivers={"count": 40})
+    rng = np.random.default_rng(13)
+    rx = sc.receivers_enu_m[rng.integers(0, 40, 30_000)]
+    src = rx + rng.standard_normal((30_000, 3)) * [300.0, 300.0, 80.0]
+    src[:50] = rx[:50]  # zero-length segments
+    for threads in (1, 2):
+        ref = los_pairs(sc.city.engine, rx, src, n_threads=threads)
+        got = los_segments(sc.city.engine, rx.T, src.T - rx.T, n_threads=threads)
+        assert np.array_equal(got, ref)
+    assert 0.05 < ref.mean() < 0.95  # both verdicts occur
+
+
+def _plain_crlb_batch(sc, haps, active):
+    """The objective's per-receiver CRLB as first written: every slot, plain sums."""
+    from hapsplan.crlb import crlb_3d_from_sums
+
+    rx = sc.receivers_enu_m
+    city = sc.region_to_city_enu(haps)  # (C, K, 3)
+    d = city[:, None, :, :] - rx[None, :, None, :]
+    r = np.linalg.norm(d, axis=-1)
+    unit = d / np.where(r > 0, r, 1.0)[..., None]
+    sin_el = np.einsum("...nmj,nj->...nm", unit, sc._receiver_up_city)
+    visible = (sin_el >= np.sin(np.radians(sc.elevation_mask_deg))) & active[:, None, :]
+    los = np.zeros_like(visible)
+    c, n, k = np.nonzero(visible)
+    los[c, n, k] = sc.city.los_pairs(rx[n], city[c, k])
+    e = sc.haps_errors
+    psi = np.where(visible, np.where(los, e.psi_los_per_m2, e.psi_nlos_per_m2), 0.0)
+    ux, uy, uz = unit[..., 0], unit[..., 1], unit[..., 2]
+    wx, wy, wz = psi * ux, psi * uy, psi * uz
+    terms = [psi, wx, wy, wz, wx * ux, wy * uy, wz * uz, wx * uy, wx * uz, wy * uz]
+    sums = np.stack([t.sum(-1) for t in terms], axis=-1)  # (C, N, 10)
+    sat_sums, sat_links = sc._satellite_sums
+    return crlb_3d_from_sums(
+        sat_sums[:, None] + sums[None], sat_links[:, None] + visible.sum(-1)[None]
+    )
+
+
+def test_crlb_batch_is_the_plain_formula_over_every_slot():
+    from hapsplan.scenario import Scenario
+
+    sc = Scenario.wall_street(receivers={"count": 35})
+    rng = np.random.default_rng(14)
+    n_cand, n_slots = 60, 8
+    haps = sc.region.sample(rng, n_cand * n_slots).reshape(n_cand, n_slots, 3)
+    counts = rng.integers(0, n_slots + 1, n_cand)
+    active = np.arange(n_slots)[None, :] < counts[:, None]  # prefixes, some empty
+    active[:10] = rng.random((10, n_slots)) < 0.5  # and any pattern
+    active[10] = True
+    haps[~active] += rng.standard_normal((int((~active).sum()), 3)) * 1e5  # garbage slots
+    haps[3, 2] = haps[3, 1]  # one HAPS twice in a candidate
+    haps[20] = haps[40]  # one candidate twice
+    active[20] = active[40]
+    haps[30, 0] = haps[31, 4]  # one HAPS in two candidates
+    first = sc.crlb_batch_m(haps[:35], active[:35])  # fills the LOS cache
+    got = sc.crlb_batch_m(haps, active)  # partly from it
+    ref = _plain_crlb_batch(sc, haps, active)
+    assert got.tobytes() == ref.tobytes()
+    assert first.tobytes() == ref[:, :35].tobytes()
+    assert np.isfinite(ref).mean() > 0.5
+    # one candidate alone, and the public links of the batch
+    assert sc.crlb_batch_m(haps[17:18], active[17:18]).tobytes() == ref[:, 17:18].tobytes()
+    links = sc.haps_links(haps, active)
+    rx = sc.receivers_enu_m
+    c, n, k = np.nonzero(links["visible"])
+    los = np.zeros_like(links["visible"])
+    los[c, n, k] = sc.city.los_pairs(rx[n], sc.region_to_city_enu(haps)[c, k])
+    assert np.array_equal(links["los"], los)

@@ -23,13 +23,18 @@ the frame of ``u`` (the trace is rotation invariant). Derivation, bounds and che
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "fisher_sums",
+    "fisher_terms",
     "fisher_matrix",
+    "sum_in_numpy_order",
     "crlb_3d_from_sums",
+    "crlb_3d_from_planes",
     "crlb_3d_m",
     "MIN_LINKS",
 ]
@@ -59,25 +64,38 @@ def fisher_sums(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.fl
         ``(c, sum psi u_x, sum psi u_y, sum psi u_z, sum psi u_x^2, sum psi u_y^2,
         sum psi u_z^2, sum psi u_x u_y, sum psi u_x u_z, sum psi u_y u_z)``.
     """
-    u = np.asarray(unit_vectors, dtype=float)
-    w = np.asarray(psi_per_m2, dtype=float)
-    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
-    wx, wy, wz = w * ux, w * uy, w * uz
-    return np.stack(
-        [
-            _sum_last_axis(w),
-            _sum_last_axis(wx),
-            _sum_last_axis(wy),
-            _sum_last_axis(wz),
-            _sum_last_axis(wx * ux),
-            _sum_last_axis(wy * uy),
-            _sum_last_axis(wz * uz),
-            _sum_last_axis(wx * uy),
-            _sum_last_axis(wx * uz),
-            _sum_last_axis(wy * uz),
-        ],
-        axis=-1,
-    )
+    u = np.asarray(unit_vectors, dtype=float)  # pragma: no mutate (§2.3-1)
+    w = np.asarray(psi_per_m2, dtype=float)  # pragma: no mutate (§2.3-1)
+    terms = fisher_terms(u[..., 0], u[..., 1], u[..., 2], w)
+    return np.stack([_sum_last_axis(t) for t in terms], axis=-1)
+
+
+def fisher_terms(
+    ux: NDArray[np.float64],
+    uy: NDArray[np.float64],
+    uz: NDArray[np.float64],
+    w: NDArray[np.float64],
+    out: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], ...]:
+    """The ten per-link terms that :func:`fisher_sums` adds up, in its order.
+
+    ``(w, w ux, w uy, w uz, (w ux) ux, (w uy) uy, (w uz) uz, (w ux) uy, (w ux) uz, (w uy) uz)``,
+    elementwise over any broadcastable shapes, so a caller that adds the terms of its links
+    itself (in the order of :func:`sum_in_numpy_order`) gets the same numbers.
+
+    With ``out``, a ``(10, ...)`` float array of the broadcast shape, the terms are written
+    into ``out[0] ... out[9]`` (the same numbers) and those are returned.
+    """
+    if out is None:
+        wx, wy, wz = w * ux, w * uy, w * uz
+        return (w, wx, wy, wz, wx * ux, wy * uy, wz * uz, wx * uy, wx * uz, wy * uz)
+    t = tuple(out[:10])
+    t[0][...] = w
+    for j, (a, b) in enumerate(((0, ux), (0, uy), (0, uz)), start=1):
+        np.multiply(t[a], b, out=t[j])
+    for j, (a, b) in enumerate(((1, ux), (2, uy), (3, uz), (1, uy), (1, uz), (2, uz)), start=4):
+        np.multiply(t[a], b, out=t[j])
+    return t
 
 
 #: Longest last axis that :func:`_sum_last_axis` adds slice by slice (numpy's per-row
@@ -89,40 +107,74 @@ _SLICED_SUM_BLOCK = 4096
 def _sum_last_axis(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """``a.sum(axis=-1)``, bit for bit, faster when the last axis is short.
 
-    numpy reduces each row of a contiguous last axis with its pairwise summation: for ``n < 8``
-    terms a left-to-right sum, for ``8 <= n <= 128`` eight interleaved partial sums combined as
-    ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and then the ``n % 8`` leftover
-    terms, all added to the identity ``0.0``. Over many short rows (candidates x receivers x a
-    few links) numpy pays a call per row; the same additions done across rows, one slice of
-    the last axis at a time (in cache-sized blocks of rows), give the same bits in a handful of
-    vectorised operations (``tests/test_fast_paths.py`` checks this against ``a.sum(-1)``,
-    signed zeros included). Arrays that are not C-contiguous, rows longer than
+    Over many short rows (candidates x receivers x a few links) numpy pays a call per row;
+    the same additions done across rows, one slice of the last axis at a time
+    (:func:`sum_in_numpy_order`, in cache-sized blocks of rows), give the same bits in a
+    handful of vectorised operations (``tests/test_fast_paths.py`` checks this against
+    ``a.sum(-1)``, signed zeros included). Arrays that are not C-contiguous, rows longer than
     :data:`_SLICED_SUM_MAX` and small batches go to ``a.sum(-1)``.
     """
+    # pragma: no mutate start (§2.3-4: which arrays take the fast path)
     n = a.shape[-1] if a.ndim else 0
     rows = a.size // n if n else 0
     # Rows that numpy would not reduce contiguously, or too few to pay: numpy itself.
     if n == 0 or n > _SLICED_SUM_MAX or rows < 64 * n or not a.flags.c_contiguous:
         return a.sum(axis=-1)
+    # pragma: no mutate end
     flat = a.reshape(rows, n)
     out = np.empty(rows)
-    for start in range(0, rows, _SLICED_SUM_BLOCK):
+    for start in range(0, rows, _SLICED_SUM_BLOCK):  # pragma: no mutate (§2.3-4)
         block = flat[start : start + _SLICED_SUM_BLOCK]
-        if n < 8:
-            res = -0.0 + block[:, 0]
-            for i in range(1, n):
-                res += block[:, i]
-        else:
-            r = [block[:, j].copy() for j in range(8)]
-            top = n - n % 8
-            for i in range(8, top, 8):
-                for j in range(8):
-                    r[j] += block[:, i + j]
-            res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-            for i in range(top, n):
-                res += block[:, i]
-        np.add(0.0, res, out=out[start : start + len(block)])
+        out[start : start + len(block)] = sum_in_numpy_order([block[:, i] for i in range(n)])
     return out.reshape(a.shape[:-1])
+
+
+def sum_in_numpy_order(parts: Sequence[NDArray[np.float64] | None]) -> NDArray[np.float64]:
+    """``np.stack(parts, -1).sum(-1)``, bit for bit, without stacking the parts.
+
+    numpy reduces each row of a contiguous last axis with its pairwise summation: for ``n < 8``
+    terms a left-to-right sum, for ``8 <= n <= 128`` eight interleaved partial sums combined
+    as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and then the ``n % 8`` leftover
+    terms, all added to the identity ``0.0``. The same additions on whole arrays, one part at
+    a time, give the same numbers elementwise; more than 128 parts go to numpy itself.
+
+    A part may be ``None``: a term that is exactly zero everywhere, whose additions are left
+    out. ``x + 0.0`` is ``x`` except that ``-0.0 + 0.0`` is ``0.0``, so leaving them out
+    changes a partial sum at most in the sign of a zero, and the final ``0.0 +`` turns every
+    zero into ``0.0``: the result is that of the sum with those terms as zeros.
+
+    Parameters
+    ----------
+    parts : sequence of (...) float or None
+        ``n >= 1`` arrays of one shape (the terms of each row, in order), at least one of
+        them an array.
+
+    Returns
+    -------
+    (...) float
+        Their sum, a new array.
+    """
+    n = len(parts)
+    if n > 128:
+        like = next(p for p in parts if p is not None)
+        return np.stack([np.zeros_like(like) if p is None else p for p in parts], -1).sum(-1)
+
+    def add(a, b):
+        return b if a is None else a if b is None else a + b
+
+    if n < 8:
+        res = None
+        for p in parts:
+            res = add(res, p)
+    else:
+        r = list(parts[:8])
+        top = n - n % 8
+        for i in range(8, top, 8):
+            r = [add(r[j], parts[i + j]) for j in range(8)]
+        res = add(add(add(r[0], r[1]), add(r[2], r[3])), add(add(r[4], r[5]), add(r[6], r[7])))
+        for i in range(top, n):
+            res = add(res, parts[i])
+    return np.add(0.0, res)
 
 
 def fisher_matrix(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.float64]:
@@ -140,9 +192,10 @@ def fisher_matrix(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.
     (..., 4, 4) float
         The Fisher information matrix over ``[x, y, z, c*b]``.
     """
-    u = np.asarray(unit_vectors, dtype=float)
+    u = np.asarray(unit_vectors, dtype=float)  # pragma: no mutate (§2.3-1)
     h = np.concatenate([-u, np.ones(u.shape[:-1] + (1,))], axis=-1)
-    return np.einsum("...k,...ki,...kj->...ij", np.asarray(psi_per_m2, dtype=float), h, h)
+    w = np.asarray(psi_per_m2, dtype=float)  # pragma: no mutate (§2.3-1)
+    return np.einsum("...k,...ki,...kj->...ij", w, h, h)  # pragma: no mutate (§2.3-7)
 
 
 def crlb_3d_from_sums(sums: ArrayLike, n_links: ArrayLike) -> NDArray[np.float64]:
@@ -160,17 +213,39 @@ def crlb_3d_from_sums(sums: ArrayLike, n_links: ArrayLike) -> NDArray[np.float64
     (...) float
         3D CRLB [m]; ``inf`` with fewer than :data:`MIN_LINKS` links or singular geometry.
     """
-    s = np.asarray(sums, dtype=float)
-    c = s[..., _C]
+    s = np.asarray(sums, dtype=float)  # pragma: no mutate (§2.3-1)
+    return crlb_3d_from_planes([s[..., i] for i in range(10)], n_links)
+
+
+def crlb_3d_from_planes(
+    planes: Sequence[NDArray[np.float64]], n_links: ArrayLike
+) -> NDArray[np.float64]:
+    """:func:`crlb_3d_from_sums` with the ten summary numbers as ten separate arrays.
+
+    The same elementwise formula (it is what :func:`crlb_3d_from_sums` runs), for callers
+    that keep each summary number in an array of its own, e.g. ``(10, C, N)`` planes.
+
+    Parameters
+    ----------
+    planes : sequence of 10 (...) float
+        The summary numbers in the order of :func:`fisher_sums` (broadcastable shapes).
+    n_links : (...) int
+        Number of links with non-zero information behind them.
+
+    Returns
+    -------
+    (...) float
+        3D CRLB [m]; ``inf`` with fewer than :data:`MIN_LINKS` links or singular geometry.
+    """
+    c, bx, by, bz, axx, ayy, azz, axy, axz, ayz = planes
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv_c = np.where(c > 0, 1.0 / c, 0.0)
-        bx, by, bz = s[..., _BX], s[..., _BY], s[..., _BZ]
-        s00 = s[..., _AXX] - bx * bx * inv_c
-        s11 = s[..., _AYY] - by * by * inv_c
-        s22 = s[..., _AZZ] - bz * bz * inv_c
-        s01 = s[..., _AXY] - bx * by * inv_c
-        s02 = s[..., _AXZ] - bx * bz * inv_c
-        s12 = s[..., _AYZ] - by * bz * inv_c
+        inv_c = np.where(c > 0, 1.0 / c, 0.0)  # pragma: no mutate (§2.3-5)
+        s00 = axx - bx * bx * inv_c
+        s11 = ayy - by * by * inv_c
+        s22 = azz - bz * bz * inv_c
+        s01 = axy - bx * by * inv_c
+        s02 = axz - bx * bz * inv_c
+        s12 = ayz - by * bz * inv_c
         m00 = s11 * s22 - s12 * s12
         m11 = s00 * s22 - s02 * s02
         m22 = s00 * s11 - s01 * s01
@@ -178,8 +253,8 @@ def crlb_3d_from_sums(sums: ArrayLike, n_links: ArrayLike) -> NDArray[np.float64
         trace = s00 + s11 + s22
         observable = (
             (np.asarray(n_links) >= MIN_LINKS)
-            & (c > 0)
-            & (det > SINGULAR_RELATIVE_DET * (trace / 3.0) ** 3)
+            & (c > 0)  # pragma: no mutate (§2.3-5)
+            & (det > SINGULAR_RELATIVE_DET * (trace / 3.0) ** 3)  # pragma: no mutate (§2.3-2)
         )
         crlb = np.sqrt((m00 + m11 + m22) / det)
     return np.where(observable, crlb, np.inf)
@@ -212,5 +287,6 @@ def crlb_3d_m(unit_vectors: ArrayLike, psi_per_m2: ArrayLike) -> NDArray[np.floa
     >>> round(float(crlb_3d_m(u, np.full(4, 0.01))), 6)
     16.329932
     """
-    w = np.asarray(psi_per_m2, dtype=float)
-    return crlb_3d_from_sums(fisher_sums(unit_vectors, w), np.count_nonzero(w > 0, axis=-1))
+    w = np.asarray(psi_per_m2, dtype=float)  # pragma: no mutate (§2.3-1)
+    n_links = np.count_nonzero(w > 0, axis=-1)  # pragma: no mutate (§2.3-5)
+    return crlb_3d_from_sums(fisher_sums(unit_vectors, w), n_links)

@@ -40,6 +40,7 @@ __all__ = [
     "enu_look_angles",
     "above_elevation_mask",
     "elevation_mask",
+    "sin_elevation",
 ]
 
 
@@ -87,13 +88,13 @@ def ecef_to_lla(ecef_m: ArrayLike) -> NDArray[np.float64]:
     p = np.asarray(ecef_m, dtype=float)
     x, y, z0 = p[..., 0], p[..., 1], p[..., 2]
     r2 = x**2 + y**2
-    z = z0.copy() if isinstance(z0, np.ndarray) else np.array(z0, dtype=float)
-    v = np.full_like(z, WGS84_A_M)
-    for _ in range(40):
+    z = z0.copy()  # p[..., 2] is an array (0-d for a single point)
+    v = np.full_like(z, WGS84_A_M)  # pragma: no mutate (§2.3-6)
+    for _ in range(40):  # pragma: no mutate (§2.3-3)
         sin_p = z / np.sqrt(r2 + z**2)
         v = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_p**2)
         z_next = z0 + v * WGS84_E2 * sin_p
-        done = bool((np.abs(z_next - z) < 1e-6).all())
+        done = bool((np.abs(z_next - z) < 1e-6).all())  # pragma: no mutate (§2.3-3)
         z = z_next
         if done:
             break
@@ -143,9 +144,9 @@ def ecef_to_enu(ecef_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.floa
     (..., 3) float
         East, north, up [m].
     """
-    origin = np.asarray(origin_lla_deg, dtype=float)
+    origin = np.asarray(origin_lla_deg, dtype=float)  # pragma: no mutate (§2.3-1)
     rot = enu_rotation(origin[0], origin[1])
-    d = np.asarray(ecef_m, dtype=float) - lla_to_ecef(origin)
+    d = np.asarray(ecef_m, dtype=float) - lla_to_ecef(origin)  # pragma: no mutate (§2.3-1)
     return d @ rot.T
 
 
@@ -166,7 +167,7 @@ def enu_to_ecef(enu_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float
     """
     origin = np.asarray(origin_lla_deg, dtype=float)
     rot = enu_rotation(origin[0], origin[1])
-    return np.asarray(enu_m, dtype=float) @ rot + lla_to_ecef(origin)
+    return np.asarray(enu_m, dtype=float) @ rot + lla_to_ecef(origin)  # pragma: no mutate (§2.3-1)
 
 
 def lla_to_enu(lla_deg: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float64]:
@@ -185,9 +186,12 @@ def _angles_from_enu(d_enu: NDArray[np.float64]) -> NDArray[np.float64]:
     rng = np.sqrt(horizontal2 + u**2)
     # RTKLIB convention: azimuth 0 when the source is (numerically) at the zenith.
     az = np.degrees(np.arctan2(e, n)) % 360.0
-    az = np.where((horizontal2 < 1e-12) | (az >= 360.0), 0.0, az)  # -0.0 % 360 can round to 360
-    with np.errstate(invalid="ignore", divide="ignore"):
-        el = np.degrees(np.arcsin(np.clip(u / rng, -1.0, 1.0)))
+    zenith = horizontal2 < 1e-12  # pragma: no mutate (§2.3-2)
+    az = np.where(zenith | (az >= 360.0), 0.0, az)  # -0.0 % 360 can round to 360
+    # |u| <= rng exactly (a correctly rounded square root), so u / rng needs no clip; a zero
+    # displacement gives 0 / 0, NaN, without a warning.
+    with np.errstate(invalid="ignore"):  # pragma: no mutate (§2.3-13)
+        el = np.degrees(np.arcsin(u / rng))
     return np.stack([az, el, rng], axis=-1)
 
 
@@ -208,12 +212,12 @@ def look_angles(rx_ecef_m: ArrayLike, src_ecef_m: ArrayLike) -> NDArray[np.float
     (N, M, 3) float
         Azimuth [deg], elevation [deg], range [m].
     """
-    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))
-    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))
+    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))  # pragma: no mutate (§2.3-1)
+    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))  # pragma: no mutate (§2.3-1)
     rx_lla = ecef_to_lla(rx)
     rot = enu_rotation(rx_lla[:, 0], rx_lla[:, 1])  # (N, 3, 3)
     d = src[None, :, :] - rx[:, None, :]  # (N, M, 3)
-    d_enu = np.einsum("nij,nmj->nmi", rot, d)
+    d_enu = np.einsum("nij,nmj->nmi", rot, d)  # pragma: no mutate (§2.3-7)
     return _angles_from_enu(d_enu)
 
 
@@ -259,8 +263,37 @@ def above_elevation_mask(
     (..., N, M) bool
         True where the source's elevation is at least ``mask_deg``.
     """
-    sin_el = np.einsum("...nmj,nj->...nm", unit_to_source, receiver_up)
+    # pragma: no mutate start (§2.3-1)
+    u = np.asarray(unit_to_source, dtype=float)
+    up = np.asarray(receiver_up, dtype=float)[:, None, :]  # (N, 1, 3), against (..., N, M)
+    # pragma: no mutate end
+    sin_el = sin_elevation(u[..., 0], u[..., 1], u[..., 2], up[..., 0], up[..., 1], up[..., 2])
     return sin_el >= np.sin(np.radians(mask_deg))
+
+
+def sin_elevation(
+    ux: ArrayLike, uy: ArrayLike, uz: ArrayLike, up_x: ArrayLike, up_y: ArrayLike, up_z: ArrayLike
+) -> NDArray[np.float64]:
+    """``sin(el) = u . up`` of unit vectors given coordinate by coordinate (broadcast).
+
+    The rule of :func:`above_elevation_mask`, for callers that keep each coordinate in an
+    array of its own. The products are added as ``(ux upx + uz upz) + uy upy``, the order in
+    which ``np.einsum`` adds a contiguous length-3 axis (the formula this rule was first
+    written with), so every elevation comes out as it did (``tests/test_fast_paths.py``).
+
+    Parameters
+    ----------
+    ux, uy, uz : (...) float
+        Coordinates of the unit vectors towards the sources [-].
+    up_x, up_y, up_z : (...) float
+        Coordinates of each receiver's geodetic up in the same frame [-].
+
+    Returns
+    -------
+    (...) float
+        Sine of the elevation [-].
+    """
+    return (np.multiply(ux, up_x) + np.multiply(uz, up_z)) + np.multiply(uy, up_y)
 
 
 def elevation_mask(
@@ -285,11 +318,11 @@ def elevation_mask(
     (N, M) bool
         ``el >= mask_deg``, the geometric elevation (no refraction, no terrain).
     """
-    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))
-    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))
+    rx = np.atleast_2d(np.asarray(rx_ecef_m, dtype=float))  # pragma: no mutate (§2.3-1)
+    src = np.atleast_2d(np.asarray(src_ecef_m, dtype=float))  # pragma: no mutate (§2.3-1)
     rx_lla = ecef_to_lla(rx)
     up = enu_rotation(rx_lla[:, 0], rx_lla[:, 1])[:, 2]  # (N, 3) ECEF
     d = src[None, :, :] - rx[:, None, :]  # (N, M, 3)
-    rng = np.sqrt(np.einsum("nmj,nmj->nm", d, d))
-    unit = d / np.where(rng > 0.0, rng, 1.0)[..., None]
+    rng = np.sqrt(np.einsum("nmj,nmj->nm", d, d))  # pragma: no mutate (§2.3-7)
+    unit = d / np.where(rng > 0.0, rng, 1.0)[..., None]  # pragma: no mutate (§2.3-6)
     return above_elevation_mask(unit, up, mask_deg)

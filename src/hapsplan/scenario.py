@@ -19,6 +19,7 @@ for every epoch of a multi-epoch scenario.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -32,9 +33,15 @@ from numpy.typing import ArrayLike, NDArray
 from hapsplan import achievable, geodesy, receivers
 from hapsplan.build import scenario_parts
 from hapsplan.config import RunConfig, load_config
-from hapsplan.crlb import crlb_3d_from_sums, fisher_sums
+from hapsplan.crlb import (
+    crlb_3d_from_planes,
+    crlb_3d_from_sums,
+    fisher_sums,
+    fisher_terms,
+    sum_in_numpy_order,
+)
 from hapsplan.errors import PAPER_TABLE_I, LinkErrorModels
-from hapsplan.visibility import split_over_threads
+from hapsplan.visibility import los_segments, split_over_threads
 
 if TYPE_CHECKING:
     from hapsplan.city import City
@@ -55,6 +62,8 @@ _PARALLEL_MIN_LINKS = 32_768
 _CHUNKS_PER_THREAD = 2
 #: Objective values a scenario remembers (about 300 bytes each).
 _MEMO_MAX = 65_536
+#: Bytes of HAPS LOS verdicts a scenario remembers (one byte per receiver and HAPS position).
+_LOS_CACHE_BYTES = 1 << 25
 
 
 def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -538,14 +547,135 @@ class Scenario:
             & act[:, None, :]
         )
         los = np.zeros(visible.shape, dtype=bool)
-        flat = np.flatnonzero(visible)  # C order, as np.nonzero
-        if flat.size:
-            n_rx = rx.shape[0]
-            cand, rest = np.divmod(flat, n_rx * n_slots)
-            rx_index, slot = np.divmod(rest, n_slots)
-            src = np.take(haps_city.reshape(-1, 3), cand * n_slots + slot, axis=0)
-            los.reshape(-1)[flat] = self.city.los_pairs(np.take(rx, rx_index, axis=0), src)
+        cand, slot = np.nonzero(act)
+        if cand.size:
+            los[cand, :, slot] = self._haps_los(haps_city[cand, slot], visible[cand, :, slot])
         return {"unit": unit, "visible": visible, "los": los}
+
+    @cached_property
+    def _los_cache(self) -> tuple[dict[bytes, bytes], threading.Lock]:
+        # HAPS position in the city frame (3 float64, as bytes) -> the (N,) LOS verdicts of
+        # its links to the receivers (False where below the mask), as bytes; and its lock
+        return {}, threading.Lock()
+
+    def _haps_los(self, pos: NDArray[np.float64], visible: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """(A, N) LOS of the links from each receiver to HAPS at ``pos`` (A, 3), city frame.
+
+        Only links where ``visible`` (A, N) are cast, and only for positions this scenario has
+        not seen: a link's verdict depends on nothing but its two ends, so the verdicts of a
+        position (the optimiser keeps many HAPS of the parents in the children) are those it
+        had before, bit for bit. The new positions of a batch go to the engine in one call.
+        """
+        n_rows, n_rx = visible.shape
+        cache, lock = self._los_cache
+        keys = [p.tobytes() for p in pos]
+        los = np.zeros((n_rows, n_rx), dtype=bool)
+        known_rows, known, first, new_rows, repeats = [], [], {}, [], []
+        for a, key in enumerate(keys):
+            row = cache.get(key)
+            if row is not None:
+                known_rows.append(a)
+                known.append(row)
+            elif key in first:
+                repeats.append((a, first[key]))
+            else:
+                first[key] = a
+                new_rows.append(a)
+        if known_rows:
+            los[known_rows] = np.frombuffer(b"".join(known), dtype=bool).reshape(-1, n_rx)
+        if new_rows:
+            new = np.array(new_rows)
+            row_of, rx_index = np.nonzero(visible[new])
+            if row_of.size:
+                # the rays of City.los_pairs(rx, src) from src - rx (visibility.los_segments)
+                rx_t = self._slot_frames[0][:, rx_index]
+                fresh = np.zeros((len(new), n_rx), dtype=bool)
+                fresh[row_of, rx_index] = los_segments(
+                    self.city.engine, rx_t, pos[new[row_of]].T - rx_t
+                )
+                los[new] = fresh
+            limit = max(1024, min(_MEMO_MAX, _LOS_CACHE_BYTES // max(n_rx, 1)))
+            with lock:
+                for a in new_rows:
+                    cache[keys[a]] = los[a].tobytes()
+                while len(cache) > limit:
+                    del cache[next(iter(cache))]  # oldest first
+        for a, b in repeats:
+            los[a] = los[b]
+        return los
+
+    @cached_property
+    def _slot_frames(self) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+        # receivers and their ups coordinate by coordinate, (3, N) each, and sin(mask)
+        return (
+            np.ascontiguousarray(self.receivers_enu_m.T),
+            np.ascontiguousarray(self._receiver_up_city.T),
+            float(np.sin(np.radians(self.elevation_mask_deg))),
+        )
+
+    @cached_property
+    def _satellite_planes(self) -> NDArray[np.float64]:
+        # the satellites' Fisher summaries as (E, 10, N) planes
+        return np.ascontiguousarray(np.moveaxis(self._satellite_sums[0], -1, 1))
+
+    def _haps_sums_planes(
+        self, haps: NDArray[np.float64], act: NDArray[np.bool_] | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+        """The Fisher summaries of the HAPS links of a chunk, for its active slots only.
+
+        Returns ``(10, C, N)`` planes and ``(C, N)`` counts of visible links with the
+        candidates in the order ``order`` (C,), which groups them by active-slot pattern:
+        the numbers of ``fisher_sums(haps_links(...)["unit"], psi)`` and
+        ``haps_links(...)["visible"].sum(-1)`` for candidates ``order``, bit for bit. Each
+        link gets the same elementwise operations (ranges, unit vectors, ``sin(el)``, the
+        terms of :func:`hapsplan.crlb.fisher_terms`), and each candidate's terms are added
+        over its K slots in numpy's order with its inactive slots left out
+        (:func:`hapsplan.crlb.sum_in_numpy_order`), where the full batch adds their
+        ``psi = 0`` terms, zeros that change no sum (``tests/test_fast_paths.py``).
+        """
+        n_cand, n_slots = haps.shape[:2]
+        rx_t, up_t, sin_mask = self._slot_frames
+        n_rx = rx_t.shape[1]
+        if act is None:
+            act = np.ones((n_cand, n_slots), dtype=bool)
+        # candidates grouped by pattern of active slots (contiguous rows of each group below)
+        code = np.zeros(n_cand, dtype=np.int64)
+        for k in range(n_slots):
+            code = code * 2 + act[:, k]
+        order = np.argsort(code, kind="stable")
+        code, act = code[order], act[order]
+        cand, slot = np.nonzero(act)
+        pos = self.region_to_city_enu(haps)[order[cand], slot]  # (A, 3), as in haps_links
+        d = pos.T[:, :, None] - rx_t[:, None, :]  # (3, A, N)
+        rng = np.sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2])
+        unit = d / np.where(rng > 0, rng, 1.0)
+        visible = geodesy.sin_elevation(*unit, *up_t) >= sin_mask
+        los = self._haps_los(pos, visible)
+        psi = np.where(
+            visible,
+            np.where(los, self.haps_errors.psi_los_per_m2, self.haps_errors.psi_nlos_per_m2),
+            0.0,
+        )
+        terms = np.empty((10,) + psi.shape)  # (10, A, N)
+        fisher_terms(*unit, psi, out=terms)
+        planes = np.zeros((10, n_cand, n_rx))
+        counts = np.zeros((n_cand, n_rx), dtype=np.int64)
+        bounds = np.flatnonzero(np.diff(code, prepend=-1, append=-1))
+        row = 0
+        for g0, g1 in zip(bounds[:-1], bounds[1:], strict=True):
+            slots = np.flatnonzero(act[g0])
+            m = len(slots)
+            if m == 0:
+                continue
+            rows = slice(row, row + (g1 - g0) * m)
+            row = rows.stop
+            group = terms[:, rows].reshape(10, g1 - g0, m, n_rx)
+            parts: list[NDArray[np.float64] | None] = [None] * n_slots
+            for i, k in enumerate(slots):
+                parts[k] = group[:, :, i]
+            planes[:, g0:g1] = sum_in_numpy_order(parts)
+            counts[g0:g1] = visible[rows].reshape(g1 - g0, m, n_rx).sum(axis=1)
+        return planes, counts, order
 
     def crlb_batch_m(
         self, haps_enu_m: ArrayLike, active: ArrayLike | None = None
@@ -623,13 +753,17 @@ class Scenario:
             return out
         # Cached geometry is built here, once, before any worker thread needs it.
         _ = self._satellite_sums, self._receiver_up_city, self._region_to_city
-        _ = self.clock_groups
+        _ = self.clock_groups, self._los_cache, self._slot_frames, self._satellite_planes
         if chunk_fn != self._crlb_chunk or self.clock_groups[2] > 1:  # bound methods: ==
             _ = self._satellite_system_sums
         links_per_cand = self.n_receivers * max(n_slots, 1)
         step = max(1, _LINKS_PER_CHUNK // links_per_cand)
         n_chunks = -(-n_cand // step)
         threads = self.city.engine.n_threads if n_slots else 1
+        if chunk_fn == self._crlb_chunk and self.clock_groups[2] == 1:
+            # Geometry and Fisher sums of active slots only are a small share: a chunk casts
+            # its new rays in one call, split over the threads there.
+            threads = 1
         if threads > 1 and n_cand * links_per_cand >= _PARALLEL_MIN_LINKS:
             # Candidates are independent: chunks of them run whole (geometry, rays, Fisher
             # sums, CRLB) on both cores; each chunk's rays are cast on its own thread.
@@ -654,21 +788,16 @@ class Scenario:
         if n_slots == 0:
             sums = np.zeros((n_cand, self.n_receivers, 10))
             n_haps = np.zeros((n_cand, self.n_receivers), int)
-        else:
-            links = self.haps_links(haps, act)
-            psi = np.where(
-                links["visible"],
-                np.where(
-                    links["los"],
-                    self.haps_errors.psi_los_per_m2,
-                    self.haps_errors.psi_nlos_per_m2,
-                ),
-                0.0,
+            crlb = crlb_3d_from_sums(
+                sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None]
             )
-            sums = fisher_sums(links["unit"], psi)  # (c, N, 10)
-            n_haps = links["visible"].sum(axis=-1)
-        crlb = crlb_3d_from_sums(sat_sums[:, None] + sums[None], sat_links[:, None] + n_haps[None])
-        return crlb[None]
+            return crlb[None]
+        planes, n_haps, order = self._haps_sums_planes(haps, act)  # (10, c, N), (c, N), (c,)
+        sat = self._satellite_planes  # (E, 10, N)
+        total = [sat[:, j, None, :] + planes[j][None] for j in range(10)]  # 10 x (E, c, N)
+        crlb = np.empty((1, len(sat), n_cand, self.n_receivers))
+        crlb[0][:, order] = crlb_3d_from_planes(total, sat_links[:, None] + n_haps[None])
+        return crlb
 
     def _achievable_chunk(
         self, metric: str, haps: NDArray[np.float64], act: NDArray[np.bool_] | None

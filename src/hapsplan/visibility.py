@@ -60,6 +60,7 @@ __all__ = [
     "graze_shrunk_prisms",
     "los_matrix",
     "los_pairs",
+    "los_segments",
     "elevation_mask",
     "split_over_threads",
     "segment_blocked_by_prisms_exact",
@@ -91,7 +92,8 @@ def _pool(n_threads: int) -> ThreadPoolExecutor:
     pool = _POOLS.get(n_threads)
     if pool is None:
         pool = _POOLS[n_threads] = ThreadPoolExecutor(
-            max_workers=n_threads, thread_name_prefix="hapsplan-embree"
+            max_workers=n_threads,  # pragma: no mutate (§2.3-12)
+            thread_name_prefix="hapsplan-embree",  # pragma: no mutate (§2.3-12)
         )
     return pool
 
@@ -102,7 +104,7 @@ _IN_SPLIT = threading.local()
 
 def _nested() -> bool:
     """Whether the calling thread is already running a share of a split batch."""
-    return getattr(_IN_SPLIT, "active", False)
+    return getattr(_IN_SPLIT, "active", False)  # pragma: no mutate (§2.3-12)
 
 
 def split_over_threads(
@@ -134,7 +136,7 @@ def split_over_threads(
     if threads <= 1 or n_chunks <= 1 or _nested():
         work(slice(0, n))
         return
-    bounds = np.linspace(0, n, n_chunks + 1).astype(np.int64)
+    bounds = np.linspace(0, n, n_chunks + 1)
     queue = iter(range(n_chunks))  # next() on a range iterator is atomic under the GIL
 
     def drain() -> None:
@@ -145,7 +147,8 @@ def split_over_threads(
         finally:
             _IN_SPLIT.active = False
 
-    helpers = [_pool(threads - 1).submit(drain) for _ in range(threads - 1)]
+    pool = _pool(threads - 1)  # pragma: no mutate (§2.3-12)
+    helpers = [pool.submit(drain) for _ in range(threads - 1)]  # pragma: no mutate (§2.3-12)
     try:
         drain()
     finally:
@@ -159,7 +162,7 @@ def split_over_threads(
 def _f32(a: ArrayLike) -> NDArray[np.float32]:
     """A C-contiguous, writeable float32 array (what embreex's buffers require)."""
     arr = np.ascontiguousarray(a, dtype=np.float32)
-    return arr if arr.flags.writeable else arr.copy()
+    return arr if arr.flags.writeable else arr.copy()  # pragma: no mutate (§2.3-9)
 
 
 class OcclusionEngine:
@@ -190,26 +193,26 @@ class OcclusionEngine:
     def __init__(self, vertices_m: ArrayLike, faces: ArrayLike, *, n_threads: int | None = None):
         from embreex import mesh_construction, rtcore_scene
 
-        v = np.asarray(vertices_m, dtype=np.float64).reshape(-1, 3)
-        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        v = np.asarray(vertices_m, dtype=np.float64).reshape(-1, 3)  # pragma: no mutate (§2.3-9)
+        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)  # pragma: no mutate (§2.3-9)
         if not np.all(np.isfinite(v)):
             raise ValueError("occlusion mesh has non-finite vertex coordinates")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             raise ValueError("occlusion mesh has face indices outside the vertex array")
         self.n_threads = DEFAULT_THREADS if n_threads is None else max(1, int(n_threads))
         self.n_triangles = len(f)
+        self._scene = self._mesh = None
         if len(f):
             self._scene = rtcore_scene.EmbreeScene()
             # Kept on the engine so the geometry lives as long as the scene.
             self._mesh = mesh_construction.TriangleMesh(
-                self._scene, v.astype(np.float32), f.astype(np.int32)
+                self._scene,
+                v.astype(np.float32),  # pragma: no mutate (§2.3-9)
+                f.astype(np.int32),  # pragma: no mutate (§2.3-9)
             )
-        else:
-            self._scene = None
-            self._mesh = None
 
     def _run(self, o: np.ndarray, d: np.ndarray, L: np.ndarray) -> np.ndarray:
-        return self._scene.run(o, d, dists=L, query="OCCLUDED") >= 0
+        return self._scene.run(o, d, dists=L, query="OCCLUDED") >= 0  # pragma: no mutate (§2.3-9)
 
     def occluded(
         self,
@@ -237,14 +240,15 @@ class OcclusionEngine:
         (R,) bool
             True where the segment is occluded.
         """
-        o32 = _f32(origins_m).reshape(-1, 3)
-        d32 = _f32(directions_unit).reshape(-1, 3)
+        o32 = _f32(origins_m).reshape(-1, 3)  # pragma: no mutate (§2.3-9)
+        d32 = _f32(directions_unit).reshape(-1, 3)  # pragma: no mutate (§2.3-9)
         n = len(o32)
-        L32 = _f32(np.broadcast_to(np.asarray(lengths_m, dtype=np.float32), (n,)))
+        L32 = _f32(np.broadcast_to(lengths_m, (n,)))
         if self._scene is None or n == 0:
             return np.zeros(n, dtype=bool)
-        threads = self.n_threads if n_threads is None else max(1, int(n_threads))
-        if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():
+        threads = self.n_threads if n_threads is None else n_threads  # pragma: no mutate (§2.3-12)
+        threads = max(1, int(threads))  # pragma: no mutate (§2.3-12)
+        if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():  # pragma: no mutate (§2.3-12)
             return self._run(o32, d32, L32)
         out = np.empty(n, dtype=bool)
 
@@ -263,8 +267,9 @@ def _segments(
     A zero-length segment gets direction 0 and length ``-start_offset_m``.
     """
     d = src_enu_m - rx_enu_m
-    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-    inv = np.divide(1.0, dist, out=np.zeros_like(dist), where=dist > 0.0)
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))  # pragma: no mutate (§2.3-7)
+    inv = np.zeros_like(dist)
+    np.divide(1.0, dist, out=inv, where=dist > 0.0)  # pragma: no mutate (§2.3-13)
     d *= inv[:, None]
     origins = d * start_offset_m
     origins += rx_enu_m
@@ -282,16 +287,33 @@ def _segments_f32(
     positive in float32 exactly when it is in float64 (a nonzero ``dist - offset`` is at least
     an ulp of the offset, far above float32's smallest subnormal).
     """
-    d = src_enu_m - rx_enu_m
-    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-    inv = np.divide(1.0, dist, out=np.zeros_like(dist), where=dist > 0.0)
-    d *= inv[:, None]
-    n = len(d)
+    return _segments_f32_planes(rx_enu_m.T, src_enu_m.T - rx_enu_m.T, start_offset_m)
+
+
+def _segments_f32_planes(
+    rx_t: NDArray[np.float64], d_t: NDArray[np.float64], start_offset_m: float
+) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """:func:`_segments_f32` from receivers and displacements ``src - rx``, (3, R) each.
+
+    Coordinate by coordinate, so every operation runs along the R rays rather than over
+    rows of three; the same float64 operations as :func:`_segments` (the range adds
+    ``(dx^2 + dz^2) + dy^2``, the order in which ``np.einsum("ij,ij->i")`` adds a contiguous
+    length-3 axis), each result rounded to float32 once as it is written
+    (``tests/test_fast_paths.py``).
+    """
+    dx, dy, dz = d_t
+    dist = np.sqrt((dx * dx + dz * dz) + dy * dy)
+    inv = np.zeros_like(dist)
+    np.divide(1.0, dist, out=inv, where=dist > 0.0)  # pragma: no mutate (§2.3-13)
+    u = d_t * inv
+    n = len(dist)
     origins = np.empty((n, 3), dtype=np.float32)
-    np.add(d * start_offset_m, rx_enu_m, out=origins)
+    np.add(u * start_offset_m, rx_t, out=origins.T)
+    directions = np.empty((n, 3), dtype=np.float32)
+    directions.T[...] = u
     lengths = np.empty(n, dtype=np.float32)
     np.subtract(dist, start_offset_m, out=lengths)
-    return origins, d.astype(np.float32), lengths
+    return origins, directions, lengths
 
 
 def _as_points(a: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -337,31 +359,69 @@ def los_pairs(
     src = _as_points(src_enu_m, "src_enu_m")
     if rx.shape != src.shape:
         raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
-    n = len(rx)
-    threads = engine.n_threads if n_threads is None else max(1, int(n_threads))
-    if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():
-        return _los_serial(engine, rx, src)
+    return los_segments(engine, rx.T, src.T - rx.T, n_threads=n_threads)
+
+
+def los_segments(
+    engine: OcclusionEngine,
+    rx_t: NDArray[np.float64],
+    d_t: NDArray[np.float64],
+    *,
+    n_threads: int | None = None,
+) -> NDArray[np.bool_]:
+    """:func:`los_pairs` of receivers and their displacements to the sources, unchecked.
+
+    For callers that already hold ``src - rx`` (the scenario's HAPS links): with
+    ``d_t = (src - rx).T`` the verdicts are those of ``los_pairs(engine, rx, src)``, bit for
+    bit (the same rays). The inputs are not checked: they must be finite.
+
+    Parameters
+    ----------
+    engine : OcclusionEngine
+        Occluders in the same ENU frame.
+    rx_t : (3, R) float
+        Receiver positions, coordinate by coordinate [m].
+    d_t : (3, R) float
+        Source minus receiver, coordinate by coordinate [m].
+    n_threads : int, optional
+        Threads for large batches; the answer does not depend on it.
+
+    Returns
+    -------
+    (R,) bool
+        True = line of sight.
+    """
+    n = d_t.shape[1]
+    threads = engine.n_threads if n_threads is None else n_threads  # pragma: no mutate (§2.3-12)
+    threads = max(1, int(threads))  # pragma: no mutate (§2.3-12)
+    if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():  # pragma: no mutate (§2.3-12)
+        return _los_serial(engine, rx_t, d_t)
     # Split the whole pipeline (float64 set-up, cast, Embree) over the threads.
     out = np.empty(n, dtype=bool)
 
     def work(s: slice) -> None:
-        out[s] = _los_serial(engine, rx[s], src[s])
+        out[s] = _los_serial(engine, rx_t[:, s], d_t[:, s])
 
     split_over_threads(n, threads, work)
     return out
 
 
 def _los_serial(
-    engine: OcclusionEngine, rx: NDArray[np.float64], src: NDArray[np.float64]
+    engine: OcclusionEngine, rx_t: NDArray[np.float64], d_t: NDArray[np.float64]
 ) -> NDArray[np.bool_]:
-    """LOS of pairs on the calling thread."""
-    origins, u, length = _segments_f32(rx, src, RAY_START_OFFSET_M)
-    live = length > 0.0
+    """LOS of segments (receivers and displacements, (3, R) each) on the calling thread."""
+    origins, u, length = _segments_f32_planes(rx_t, d_t, RAY_START_OFFSET_M)
+    live = length > 0.0  # pragma: no mutate (§2.3-13)
     if live.all():
-        return ~engine.occluded(origins, u, length, n_threads=1)
-    los = np.ones(len(rx), dtype=bool)
+        return ~engine.occluded(origins, u, length, n_threads=1)  # pragma: no mutate (§2.3-12)
+    los = np.ones(len(length), dtype=bool)
     if np.any(live):
-        los[live] = ~engine.occluded(origins[live], u[live], length[live], n_threads=1)
+        los[live] = ~engine.occluded(
+            origins[live],
+            u[live],
+            length[live],
+            n_threads=1,  # pragma: no mutate (§2.3-12)
+        )
     return los
 
 
@@ -393,9 +453,10 @@ def los_matrix(
     rx = _as_points(rx_enu_m, "rx_enu_m")
     src = _as_points(src_enu_m, "src_enu_m")
     n, m = len(rx), len(src)
-    rr = np.broadcast_to(rx[:, None, :], (n, m, 3)).reshape(-1, 3)
-    ss = np.broadcast_to(src[None, :, :], (n, m, 3)).reshape(-1, 3)
-    return los_pairs(engine, rr, ss, n_threads=n_threads).reshape(n, m)
+    rr = np.repeat(rx, m, axis=0)  # receiver i for sources 0..m-1, then receiver i + 1
+    ss = np.tile(src, (n, 1))
+    los = los_pairs(engine, rr, ss, n_threads=n_threads)  # pragma: no mutate (§2.3-12)
+    return los.reshape(n, m)
 
 
 def graze_shrunk_prisms(
@@ -428,9 +489,7 @@ def graze_shrunk_prisms(
     height = np.asarray(heights_m, dtype=np.float64)
     if tolerance_m == 0.0:
         return tuple(footprints), base.copy(), height.copy()
-    shrunk = shapely.buffer(
-        np.asarray(list(footprints), dtype=object), -tolerance_m, join_style="mitre"
-    )
+    shrunk = shapely.buffer(list(footprints), -tolerance_m, join_style="mitre")
     parts, index = shapely.get_parts(shrunk, return_index=True)
     keep = (shapely.get_type_id(parts) == 3) & (shapely.area(parts) > 0.0)
     parts, index = parts[keep], index[keep]
@@ -443,9 +502,7 @@ def _prism_edges(
     footprints: Sequence[shapely.Polygon],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """Ring edges (a, b) of all footprints, and the footprint of each edge."""
-    rings, ring_poly = shapely.get_rings(
-        np.asarray(list(footprints), dtype=object), return_index=True
-    )
+    rings, ring_poly = shapely.get_rings(list(footprints), return_index=True)
     coords, ring_of = shapely.get_coordinates(rings, return_index=True)
     # Consecutive coordinates of one (closed) ring form an edge.
     same = ring_of[1:] == ring_of[:-1]
@@ -463,7 +520,7 @@ def segment_blocked_by_prisms_exact(
     *,
     graze_tolerance_m: float = GRAZE_TOLERANCE_M,
     ray_start_offset_m: float = RAY_START_OFFSET_M,
-    max_pairs: int = 2_000_000,
+    max_pairs: int = 2_000_000,  # pragma: no mutate (§2.3-12)
 ) -> NDArray[np.bool_]:
     """Exact float64 reference: is each receiver-source segment blocked by 2.5D prisms?
 
@@ -511,7 +568,7 @@ def segment_blocked_by_prisms_exact(
     if not fps:
         return blocked
     origins, u, length = _segments(rx, src, ray_start_offset_m)
-    live = np.flatnonzero(length > 0.0)
+    live = np.flatnonzero(length > 0.0)  # pragma: no mutate (§2.3-13)
     p0 = origins[live]
     dvec = u[live] * length[live, None]  # p1 - p0
     a, b, poly = _prism_edges(fps)
@@ -521,13 +578,13 @@ def segment_blocked_by_prisms_exact(
     n_poly = len(fps)
     # Edges are grouped by footprint in order, so reduceat sums each footprint's edges.
     first_edge = np.searchsorted(poly, np.arange(n_poly))
-    ey_nonzero = e[:, 1] != 0.0
-    inv_ey = np.where(ey_nonzero, 1.0 / np.where(ey_nonzero, e[:, 1], 1.0), 0.0)
-    step = max(1, max_pairs // max(1, len(a)))
-    # Divisions by zero (parallel edges, level segments) give inf/nan that the masks drop.
-    with np.errstate(invalid="ignore", divide="ignore"):
+    step = max(1, max_pairs // max(1, len(a)))  # pragma: no mutate (§2.3-12)
+    # Divisions by zero (parallel edges, level segments, horizontal edges) give inf/nan that
+    # the masks drop (a horizontal edge never straddles the crossing ray).
+    with np.errstate(invalid="ignore", divide="ignore"):  # pragma: no mutate (§2.3-13)
+        inv_ey = 1.0 / e[:, 1]
         for i0 in range(0, len(live), step):
-            s = slice(i0, i0 + step)
+            s = slice(i0, i0 + step)  # pragma: no mutate (§2.3-12)
             q0 = p0[s][:, None, :]  # (r, 1, 3)
             dq = dvec[s][:, None, :]
             # Walls: solve q0 + t d = a + w e in the plane.
@@ -537,7 +594,8 @@ def segment_blocked_by_prisms_exact(
             t = (ax * e[:, 1] - ay * e[:, 0]) / denom
             w = (ax * dq[..., 1] - ay * dq[..., 0]) / denom
             z = q0[..., 2] + t * dq[..., 2]
-            wall = (denom != 0.0) & (t >= 0.0) & (t <= 1.0) & (w >= 0.0) & (w <= 1.0)
+            wall = (denom != 0.0) & (t >= 0.0) & (t <= 1.0)
+            wall &= (w >= 0.0) & (w <= 1.0)  # pragma: no mutate (§2.3-13)
             wall &= (z >= lo) & (z <= hi)
             hit = wall.any(axis=1)
             # Roofs: the point where the segment reaches each prism's roof plane.
@@ -547,8 +605,9 @@ def segment_blocked_by_prisms_exact(
             qy = q0[..., 1] + tr * dq[..., 1]
             straddle = (a[:, 1] > qy) != (b[:, 1] > qy)
             x_cross = a[:, 0] + (qy - a[:, 1]) * e[:, 0] * inv_ey
-            crossing = straddle & (qx < x_cross) & tr_ok
-            parity = np.add.reduceat(crossing.astype(np.int32), first_edge, axis=1) % 2
+            crossing = straddle & (qx < x_cross)  # pragma: no mutate (§2.3-13)
+            crossing &= tr_ok
+            parity = np.add.reduceat(crossing, first_edge, axis=1, dtype=np.int32) % 2
             hit |= (parity == 1).any(axis=1)
             blocked[live[s]] = hit
     return blocked
