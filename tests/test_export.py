@@ -177,6 +177,8 @@ def _placemarks(folder) -> list:
 
 def test_kml_has_a_folder_per_count_with_extruded_haps_and_coloured_receivers(run):
     run_dir, summary = run
+    text = (run_dir / rundir.PLAN_KML).read_text(encoding="utf-8")
+    assert text.startswith('<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns=')
     root = ET.parse(run_dir / rundir.PLAN_KML).getroot()
     doc = root.find(f"{KML}Document")
     assert "tau = 20.0 m" in doc.find(f"{KML}description").text

@@ -41,3 +41,34 @@ def test_style_applies_only_inside_the_block_and_new_figure_has_the_asked_size(t
     width_px = int.from_bytes(png[16:20], "big")  # PNG header: width at 200 dpi
     assert width_px == round(3.5 * report_style.PNG_DPI)
     assert pdf_path.read_bytes()[:5] == b"%PDF-" and png_path.read_bytes() == png
+
+
+def test_one_layout_pass_gives_the_png_of_savefig_with_its_constrained_layout(run):
+    """``laid_out`` runs the constrained layout once at the PNG resolution: the PNG is pixel
+    for pixel the one ``savefig`` draws with the layout engine on (which lays the figure out
+    in a draw of its own first), and the engine is back afterwards."""
+    import io
+
+    import numpy as np
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+    from PIL import Image
+
+    from hapsplan import report
+    from hapsplan.report import style as report_style
+
+    def pixels(data: bytes) -> np.ndarray:
+        return np.asarray(Image.open(io.BytesIO(data)))
+
+    for stem in ("fig_crlb_maps", "fig_skyplot"):  # a colour bar and shared axes; polar axes
+        fig = report.build_figure(stem, run.scenario, run.summary, run.history)
+        buf = io.BytesIO()
+        with report_style.figure_style():
+            fig.savefig(buf, format="png", dpi=report_style.PNG_DPI)
+        fresh = report.build_figure(stem, run.scenario, run.summary, run.history)
+        engine = fresh.get_layout_engine()
+        with report_style.laid_out(fresh):
+            assert fresh.get_layout_engine() is None
+            png = report_style.render_figure(fresh, "png")
+        assert fresh.get_layout_engine() is engine
+        assert isinstance(engine, ConstrainedLayoutEngine)
+        np.testing.assert_array_equal(pixels(png), pixels(buf.getvalue()))

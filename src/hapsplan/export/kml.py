@@ -18,6 +18,10 @@ Heights: KML's absolute altitude is above mean sea level, while hapsplan's heigh
 the WGS-84 ellipsoid; the two differ by the geoid undulation (tens of metres; about -33 m
 in New York), which this file does not correct, so a HAPS shows that much off in height.
 
+The document is written compactly, without indentation (simplekml's ``kml(format=False)``
+behind an XML declaration): pretty-printing it through ``xml.dom.minidom`` took about twice
+as long as building it, for a file that virtual globes read the same either way.
+
 References
 ----------
 .. [1] Open Geospatial Consortium, "OGC KML," version 2.2.0, OGC 07-147r2, 2008.
@@ -35,6 +39,9 @@ from hapsplan._format import number_text
 from hapsplan.export.plan import Plan
 
 __all__ = ["COLOUR_SCALE", "UNBOUNDED_COLOUR", "crlb_class", "plan_kml_text"]
+
+#: The first line of ``plan.kml``.
+_XML_DECLARATION = '<?xml version="1.0" encoding="UTF-8"?>\n'
 
 #: Receiver colour classes: (upper bound as a multiple of tau, RGB hex, label).
 COLOUR_SCALE: tuple[tuple[float, str, str], ...] = (
@@ -160,4 +167,4 @@ def plan_kml_text(plan: Plan) -> str:
             point.style = styles[crlb_class(float(value), plan.threshold_m)]
             point.visibility = folder.visibility
             point.description = f"3D CRLB {number_text(value, 2, ' m')}"
-    return kml.kml()
+    return _XML_DECLARATION + kml.kml(format=False) + "\n"

@@ -31,6 +31,7 @@ __all__ = [
     "PNG_DPI",
     "OKABE_ITO",
     "figure_style",
+    "laid_out",
     "new_figure",
     "render_figure",
     "save_figure",
@@ -135,6 +136,49 @@ def new_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
+@contextlib.contextmanager
+def laid_out(fig: Figure) -> Iterator[Figure]:
+    """The figure with its layout computed once, at the PNG resolution, inside the block.
+
+    ``savefig`` of a figure with a layout engine draws it twice: once, without painting,
+    to lay it out, and once for the file. Here the layout engine runs once at
+    :data:`PNG_DPI` (the resolution ``savefig`` would lay out the PNG at, so the PNG is the
+    same) and is then switched off, so that every render inside the block (the PNG, the
+    PDF) draws the figure once with that layout. The engine is restored on leaving the block.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+
+    Yields
+    ------
+    matplotlib.figure.Figure
+        ``fig``, without a layout engine inside the block.
+    """
+    engine = fig.get_layout_engine()
+    if engine is None:
+        yield fig
+        return
+    dpi = fig.dpi
+    with figure_style():
+        fig.dpi = PNG_DPI
+        try:
+            engine.execute(fig)
+        finally:
+            fig.dpi = dpi
+    import matplotlib
+
+    # None means "no engine" unless the rc asks for one: make sure it does not
+    no_engine = {"figure.autolayout": False, "figure.constrained_layout.use": False}
+    with matplotlib.rc_context(no_engine):
+        fig.set_layout_engine(None)
+    try:
+        yield fig
+    finally:
+        fig.set_layout_engine(engine)
+
+
 def render_figure(fig: Figure, fmt: str) -> bytes:
     """The figure as PNG (:data:`PNG_DPI`) or PDF bytes, with hapsplan as the creator.
 
@@ -158,7 +202,7 @@ def render_figure(fig: Figure, fmt: str) -> bytes:
         extra["pil_kwargs"] = {"compress_level": 1}
     else:
         metadata = {"Creator": f"hapsplan {__version__} (matplotlib)", "CreationDate": None}
-    with figure_style():
+    with laid_out(fig), figure_style():
         fig.savefig(buf, format=fmt, dpi=PNG_DPI, metadata=metadata, **extra)
     return buf.getvalue()
 
@@ -188,12 +232,13 @@ def write_figure(
         The PNG (rendered even when ``"png"`` is not among ``formats``).
     """
     stem = Path(stem)
-    png = render_figure(fig, "png")
     paths = []
-    for fmt in formats:
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        atomic_write_bytes(path, png if fmt == "png" else render_figure(fig, fmt))
-        paths.append(path)
+    with laid_out(fig):  # one layout for the PNG and the PDF
+        png = render_figure(fig, "png")
+        for fmt in formats:
+            path = stem.with_name(f"{stem.name}.{fmt}")
+            atomic_write_bytes(path, png if fmt == "png" else render_figure(fig, fmt))
+            paths.append(path)
     return paths, png
 
 
@@ -215,8 +260,9 @@ def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path, bytes]:
         The PNG, for embedding.
     """
     stem = Path(stem)
-    png = render_figure(fig, "png")
-    pdf = render_figure(fig, "pdf")
+    with laid_out(fig):  # one layout for the PNG and the PDF
+        png = render_figure(fig, "png")
+        pdf = render_figure(fig, "pdf")
     png_path = stem.with_name(stem.name + ".png")
     pdf_path = stem.with_name(stem.name + ".pdf")
     atomic_write_bytes(png_path, png)
