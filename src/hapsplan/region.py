@@ -67,6 +67,86 @@ _BOX_MARGIN_M = 1e-2
 _BOX_AZIMUTHS = 7200
 
 
+#: Groups of one batch of points: ``(start, stop)`` ranges along the last axis of the
+#: per-point arrays. The iterations of the projection stop when *all* points of a call have
+#: converged, so a point's floats depend on the others of its call; run over groups, each
+#: group stops when all of *its* points have converged and keeps its values from then on,
+#: which gives every group the floats of a call of its own in one call's numpy operations.
+_Groups = tuple[tuple[int, int], ...]
+
+
+def _live(groups: _Groups, live: list[bool]) -> _Groups:
+    """The groups still iterating."""
+    return tuple(g for g, on in zip(groups, live, strict=True) if on)
+
+
+def _settle(converged: NDArray[np.bool_], groups: _Groups, live: list[bool]) -> bool:
+    """Mark the groups whose points have all converged; whether any group still iterates."""
+    for k, (a, b) in enumerate(groups):
+        if live[k] and converged[..., a:b].all():
+            live[k] = False
+    return any(live)
+
+
+def _live_mask(n: int, groups: _Groups, live: list[bool]) -> NDArray[np.bool_] | None:
+    """``(n,)`` mask of the points whose group still iterates (None: every point)."""
+    if all(live) and sum(b - a for a, b in groups) == n:
+        return None
+    mask = np.zeros(n, dtype=bool)
+    for (a, b), on in zip(groups, live, strict=True):
+        mask[a:b] = on
+    return mask
+
+
+def _matmul_groups(
+    a: NDArray[np.float64], m: NDArray[np.float64], groups: _Groups | None
+) -> NDArray[np.float64]:
+    """``a @ m`` for points ``a (..., n, 3)``, each group's rows as in a product of its own.
+
+    numpy hands a product with one row per matrix to BLAS ``gemv`` and longer ones to
+    ``gemm``, which need not round alike (they do not for the transposed rotation); the rows
+    of a ``gemm`` product do not depend on the other rows. So only one-point groups need a
+    product of their own.
+    """
+    out = a @ m
+    for lo, hi in groups or ():
+        if hi - lo == 1:
+            out[..., lo:hi, :] = a[..., lo:hi, :] @ m
+    return out
+
+
+def _ecef_to_lla_groups(ecef_m: NDArray[np.float64], groups: _Groups) -> NDArray[np.float64]:
+    """:func:`hapsplan.geodesy.ecef_to_lla` with its fixed-point iteration run per group.
+
+    The same operations on the same floats; each group (:data:`_Groups`, ranges of the
+    points along the last axis before the coordinate) stops when all of its points have
+    converged, as in a call of its own. Points outside every group are computed but
+    meaningless.
+    """
+    x, y, z0 = ecef_m[..., 0], ecef_m[..., 1], ecef_m[..., 2]
+    r2 = x**2 + y**2
+    z = z0.copy()
+    v = np.full_like(z, WGS84_A_M)
+    live = [True] * len(groups)
+    mask = _live_mask(z.shape[-1], groups, live)
+    for _ in range(40):
+        sin_p = z / np.sqrt(r2 + z**2)
+        v_next = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_p**2)
+        z_next = z0 + v_next * WGS84_E2 * sin_p
+        converged = np.abs(z_next - z) < 1e-6
+        if mask is None:
+            z, v = z_next, v_next
+        else:
+            z, v = np.where(mask, z_next, z), np.where(mask, v_next, v)
+        if not _settle(converged, groups, live):
+            break
+        mask = _live_mask(z.shape[-1], groups, live)
+    lat = np.arctan2(z, np.sqrt(r2))
+    lon = np.arctan2(y, x)
+    h = np.sqrt(r2 + z**2) - v
+    return np.stack([np.degrees(lat), np.degrees(lon), h], axis=-1)
+
+
 @dataclass(frozen=True)
 class HapsRegion:
     """Feasible set ``S`` of one HAPS: elevation and true geodetic altitude limits.
@@ -94,7 +174,7 @@ class HapsRegion:
     min_elevation_deg: float = 10.0
 
     def __post_init__(self) -> None:
-        center = np.array(self.center_lla, dtype=float).reshape(-1)
+        center = np.array(self.center_lla, dtype=float).ravel()
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise ValueError("center_lla must be three finite numbers (deg, deg, m)")
         if not -90.0 < center[0] < 90.0:
@@ -133,11 +213,22 @@ class HapsRegion:
         Same as :func:`hapsplan.geodesy.enu_to_lla` about ``center_lla``, with the frame
         rotation and origin cached.
         """
-        return ecef_to_lla(np.asarray(enu_m, dtype=float) @ self._rot + self._origin_ecef)
+        enu = np.asarray(enu_m, dtype=float)  # pragma: no mutate (§2.3-1)
+        return ecef_to_lla(enu @ self._rot + self._origin_ecef)
 
     def from_lla(self, lla_deg: ArrayLike) -> NDArray[np.float64]:
         """Geodetic (deg, deg, m) to region-centre ENU [m]."""
         return lla_to_enu(lla_deg, self.center_lla)
+
+    def _from_lla_cached(
+        self, lla_deg: NDArray[np.float64], groups: _Groups | None = None
+    ) -> NDArray[np.float64]:
+        """:meth:`from_lla` of points ``(n, 3)`` with the frame cached (the same floats).
+
+        With ``groups`` (:data:`_Groups`) each group's points get the floats of a call of
+        their own.
+        """
+        return _matmul_groups(lla_to_ecef(lla_deg) - self._origin_ecef, self._rot.T, groups)
 
     def altitude_m(self, enu_m: ArrayLike) -> NDArray[np.float64]:
         """True geodetic altitude above the WGS-84 ellipsoid [m] of ENU positions ``(..., 3)``."""
@@ -181,68 +272,114 @@ class HapsRegion:
     def _ray_dir(self, azimuth_rad: NDArray[np.float64]) -> NDArray[np.float64]:
         """Unit ENU direction of the ``theta_min`` cone generator at an azimuth (from north)."""
         s, c = self._sin_cos_el
-        az = np.asarray(azimuth_rad, dtype=float)
+        az = azimuth_rad  # a float array from every caller
         return np.stack([c * np.sin(az), c * np.cos(az), np.full_like(az, s)], axis=-1)
 
-    def _up_enu(self, lla_deg: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _up_enu(
+        self, lla_deg: NDArray[np.float64], groups: _Groups | None = None
+    ) -> NDArray[np.float64]:
         """Geodetic normal (gradient of the height) at ``lla_deg`` in the region ENU frame."""
         lat = np.radians(lla_deg[..., 0])
         lon = np.radians(lla_deg[..., 1])
         up_ecef = np.stack(
             [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1
         )
-        return up_ecef @ self._rot.T
+        return _matmul_groups(up_ecef, self._rot.T, groups)
 
     def _edge_range(
-        self, az_rad: NDArray[np.float64], alt_m: NDArray[np.float64]
+        self,
+        az_rad: NDArray[np.float64],
+        alt_m: NDArray[np.float64],
+        groups: _Groups | None = None,
     ) -> NDArray[np.float64]:
+        """Slant range [m] of the ``theta_min`` cone generator at ``az_rad`` to altitude ``alt_m``.
+
+        Newton steps on the geodetic altitude along the ray until every point is within
+        ``_EDGE_TOL_M``; with ``groups``, until every point of each group is (see
+        :data:`_Groups`), which gives each group the floats of a call of its own.
+        """
         s, _ = self._sin_cos_el
         m_rad, n_rad = self._radii_m
+        # pragma: no mutate start (§2.3-3: the spherical first guess of the Newton steps)
         r_az = 1.0 / (np.cos(az_rad) ** 2 / m_rad + np.sin(az_rad) ** 2 / n_rad)
         hc = self.center_lla[2]
         rc = r_az + hc
         t = -rc * s + np.sqrt((rc * s) ** 2 + (r_az + alt_m) ** 2 - rc**2)
+        # pragma: no mutate end
         d = self._ray_dir(az_rad)
-        for _ in range(20):
+        live = None if groups is None else [True] * len(groups)
+        mask = None  # points whose group still iterates (None: all of them)
+        for _ in range(20):  # pragma: no mutate (§2.3-3)
             p = t[..., None] * d
-            lla = self.to_lla(p)
+            if groups is None:
+                lla = self.to_lla(p)
+            else:
+                now = _live(groups, live)
+                lla = _ecef_to_lla_groups(
+                    _matmul_groups(p, self._rot, now) + self._origin_ecef, now
+                )
             err = lla[..., 2] - alt_m
-            if (np.abs(err) < _EDGE_TOL_M).all():
-                break
-            slope = np.sum(self._up_enu(lla) * d, axis=-1)
-            t = t - err / slope
+            converged = np.abs(err) < _EDGE_TOL_M  # pragma: no mutate (§2.3-3)
+            if groups is None:
+                if converged.all():
+                    break
+            else:
+                if not _settle(converged, groups, live):
+                    break
+                mask = _live_mask(t.shape[-1], groups, live)
+            up = self._up_enu(lla, None if groups is None else _live(groups, live))
+            slope = np.sum(up * d, axis=-1)
+            t_next = t - err / slope
+            t = t_next if mask is None else np.where(mask, t_next, t)
         return t
 
     def _nearest_on_edge(
-        self, q: NDArray[np.float64], az0_rad: NDArray[np.float64], alt_m: float
+        self,
+        q: NDArray[np.float64],
+        az0_rad: NDArray[np.float64],
+        alt_m: float | NDArray[np.float64],
+        groups: _Groups | None = None,
     ) -> NDArray[np.float64]:
         """Nearest point to ``q`` of the edge curve ``{theta = theta_min, h = alt_m}``.
 
         Newton iteration over the azimuth with central finite differences of the squared
         distance, started at ``q``'s own azimuth (exact for a rotationally symmetric Earth).
+        ``alt_m`` is one altitude or one per point; with ``groups`` (:data:`_Groups`, ranges
+        of points) each group iterates as in a call of its own.
         """
-        az = np.array(az0_rad, dtype=float)
+        az = np.array(az0_rad, dtype=float)  # pragma: no mutate (§2.3-1)
         delta = 1e-4
-        for _ in range(6):
+        live = None if groups is None else [True] * len(groups)
+        mask = None
+        for _ in range(6):  # pragma: no mutate (§2.3-3)
             trial = az[None, :] + np.array([-delta, 0.0, delta])[:, None]
-            pts = self._edge_range(trial, np.full_like(trial, alt_m))[..., None]
-            pts = pts * self._ray_dir(trial)
+            ranges = self._edge_range(
+                trial, np.full_like(trial, alt_m), None if groups is None else _live(groups, live)
+            )
+            pts = ranges[..., None] * self._ray_dir(trial)
             phi = np.sum((pts - q[None, :, :]) ** 2, axis=-1)
             num = phi[2] - phi[0]
             den = phi[2] - 2.0 * phi[1] + phi[0]
             step = np.zeros_like(az)
-            ok = den > 0.0
+            ok = den > 0.0  # pragma: no mutate (§2.3-3)
             step[ok] = -0.5 * delta * num[ok] / den[ok]
-            step = np.clip(step, -0.05, 0.05)
-            az = az + step
-            if (np.abs(step) < 1e-11).all():
-                break
-        return self._edge_range(az, np.full_like(az, alt_m))[:, None] * self._ray_dir(az)
+            step = np.clip(step, -0.05, 0.05)  # pragma: no mutate (§2.3-3)
+            az_next = az + step
+            az = az_next if mask is None else np.where(mask, az_next, az)
+            converged = np.abs(step) < 1e-11  # pragma: no mutate (§2.3-3)
+            if groups is None:
+                if converged.all():
+                    break
+            else:
+                if not _settle(converged, groups, live):
+                    break
+                mask = _live_mask(az.shape[-1], groups, live)
+        return self._edge_range(az, np.full_like(az, alt_m), groups)[:, None] * self._ray_dir(az)
 
     def edge_point_enu_m(self, azimuth_deg: ArrayLike, alt_m: ArrayLike) -> NDArray[np.float64]:
         """ENU point [m] of the ``theta_min`` cone at a given azimuth [deg] and altitude [m]."""
-        az = np.radians(np.asarray(azimuth_deg, dtype=float))
-        h = np.asarray(alt_m, dtype=float)
+        az = np.radians(np.asarray(azimuth_deg, dtype=float))  # pragma: no mutate (§2.3-1)
+        h = np.asarray(alt_m, dtype=float)  # pragma: no mutate (§2.3-1)
         az, h = np.broadcast_arrays(az, h)
         return self._edge_range(az, h)[..., None] * self._ray_dir(az)
 
@@ -274,7 +411,7 @@ class HapsRegion:
         The elevation test uses the signed distance to the cone surface, the altitude test the
         true geodetic height, so ``tol_m`` is a distance in both.
         """
-        enu = np.asarray(enu_m, dtype=float)
+        enu = np.asarray(enu_m, dtype=float)  # pragma: no mutate (§2.3-1)
         h = self.altitude_m(enu)
         return (
             (h >= self.alt_min_m - tol_m)
@@ -301,51 +438,70 @@ class HapsRegion:
         """
         q_in = np.asarray(enu_m, dtype=float)
         shape = q_in.shape
-        q = q_in.reshape(-1, 3)
+        q = q_in.reshape(-1, 3)  # pragma: no mutate (§2.3-9)
         out = q.copy()
         lla = self.to_lla(q)
         h = lla[:, 2]
         margin = self._cone_margin_m(q)
         feasible = (
-            (h >= self.alt_min_m - _PROJECT_TOL_M)
-            & (h <= self.alt_max_m + _PROJECT_TOL_M)
-            & (margin >= -_PROJECT_TOL_M)
+            (h >= self.alt_min_m - _PROJECT_TOL_M)  # pragma: no mutate (§2.3-2)
+            & (h <= self.alt_max_m + _PROJECT_TOL_M)  # pragma: no mutate (§2.3-2)
+            & (margin >= -_PROJECT_TOL_M)  # pragma: no mutate (§2.3-2)
         )
         bad = np.flatnonzero(~feasible)
         if bad.size == 0:
             return out.reshape(shape)
         qb = q[bad]
-        candidates = []
+        nb = bad.size
+        both = ((0, nb), (nb, 2 * nb))  # the lower and the upper altitude, one group each
         # 1-2: nearest points of the altitude shells (normal projection), if inside the cone.
-        for alt in (self.alt_min_m, self.alt_max_m):
-            shell_lla = lla[bad].copy()
-            shell_lla[:, 2] = alt
-            cand = self.from_lla(shell_lla)
-            valid = self._cone_margin_m(cand) >= -_PROJECT_TOL_M
-            dist = np.where(valid, np.linalg.norm(cand - qb, axis=1), np.inf)
-            candidates.append((cand, dist))
+        shell_lla = np.concatenate([lla[bad], lla[bad]])
+        shell_lla[:nb, 2] = self.alt_min_m
+        shell_lla[nb:, 2] = self.alt_max_m
+        shell = self._from_lla_cached(shell_lla, both)
+        valid = self._cone_margin_m(shell) >= -_PROJECT_TOL_M  # pragma: no mutate (§2.3-2)
+        shell_dist = np.where(
+            valid, np.linalg.norm(shell - np.concatenate([qb, qb]), axis=1), np.inf
+        )
         # 3: cone band at q's azimuth, slant range clipped to the two edge ranges.
         az = np.arctan2(qb[:, 0], qb[:, 1])
         d = self._ray_dir(az)
         t0 = np.sum(qb * d, axis=1)
-        t_lo = self._edge_range(az, np.full_like(az, self.alt_min_m))
-        t_hi = self._edge_range(az, np.full_like(az, self.alt_max_m))
-        cand = np.clip(t0, t_lo, t_hi)[:, None] * d
+        alts = np.concatenate([np.full(nb, self.alt_min_m), np.full(nb, self.alt_max_m)])
+        t_edge = self._edge_range(np.concatenate([az, az]), alts, both)
+        t_lo, t_hi = t_edge[:nb], t_edge[nb:]
+        cand = np.clip(t0, t_lo, t_hi)[:, None] * d  # pragma: no mutate (§2.3-10)
         # An edge (corner) point found at q's azimuth is refined over the azimuth: the edge
         # curves are not circles about the up axis on the ellipsoid (tens of metres of radial
         # variation), which would otherwise cost up to a few millimetres of distance. The
         # refinement gains far less than 1 m, so it is skipped where a shell candidate is
         # nearer by more than that.
-        shell_best = np.minimum(candidates[0][1], candidates[1][1])
-        competitive = np.linalg.norm(cand - qb, axis=1) < shell_best + 1.0
-        for at_edge, alt in ((t0 < t_lo, self.alt_min_m), (t0 > t_hi, self.alt_max_m)):
-            sel = at_edge & competitive
-            if np.any(sel):
-                cand[sel] = self._nearest_on_edge(qb[sel], az[sel], alt)
-        candidates.append((cand, np.linalg.norm(cand - qb, axis=1)))
-        dists = np.stack([c[1] for c in candidates], axis=0)
+        shell_best = np.minimum(shell_dist[:nb], shell_dist[nb:])  # pragma: no mutate (§2.3-10)
+        cand_dist = np.linalg.norm(cand - qb, axis=1)
+        competitive = cand_dist < shell_best + 1.0  # pragma: no mutate (§2.3-10)
+        # both edges in one call, each as a group of its own (the floats of two calls)
+        picks = [
+            np.flatnonzero((t0 < t_lo) & competitive),  # pragma: no mutate (§2.3-10)
+            np.flatnonzero((t0 > t_hi) & competitive),  # pragma: no mutate (§2.3-10)
+        ]
+        picks = [
+            (i, alt)
+            for i, alt in zip(picks, (self.alt_min_m, self.alt_max_m), strict=True)
+            if i.size
+        ]
+        if picks:
+            which = np.concatenate([i for i, _ in picks])
+            sizes = np.cumsum([0] + [i.size for i, _ in picks])
+            groups = tuple(zip(sizes[:-1].tolist(), sizes[1:].tolist(), strict=True))
+            alt_col = np.concatenate([np.full(i.size, alt) for i, alt in picks])
+            refined = self._nearest_on_edge(qb[which], az[which], alt_col, groups)
+            for (i, _), (a, b) in zip(
+                picks, groups, strict=True
+            ):  # lower edge first, as one call each
+                cand[i] = refined[a:b]
+        dists = np.stack([shell_dist[:nb], shell_dist[nb:], np.linalg.norm(cand - qb, axis=1)])
         best = np.argmin(dists, axis=0)
-        pts = np.stack([c[0] for c in candidates], axis=0)
+        pts = np.stack([shell[:nb], shell[nb:], cand])
         out[bad] = pts[best, np.arange(bad.size)]
         return out.reshape(shape)
 
@@ -373,12 +529,12 @@ class HapsRegion:
         lo, hi = self.box_enu_m
         chunks: list[NDArray[np.float64]] = []
         have = 0
-        while have < n:
-            m = 2 * (n - have) + 16
+        while have < n:  # pragma: no mutate (§2.3-11)
+            m = 2 * (n - have) + 16  # pragma: no mutate (§2.3-11)
             pts = lo + rng.random((m, 3)) * (hi - lo)
             pts = pts[self.contains(pts, tol_m=0.0)]
             chunks.append(pts)
             have += len(pts)
         if not chunks:
             return np.zeros((0, 3))
-        return np.concatenate(chunks, axis=0)[:n]
+        return np.concatenate(chunks)[:n]

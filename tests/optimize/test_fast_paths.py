@@ -224,6 +224,9 @@ def test_crossover_pairs_bit_identical_to_pair_by_pair_loop():
         xb = box[0] + gen.random((k, n_max, 3)) * (box[1] - box[0])
         if trial % 7 == 0:  # shared HAPS: tied costs in the assignment
             xb[:, :3] = xa[:, :3]
+        if trial % 3 == 1:  # one-HAPS parents, with equally near HAPS in the other parent
+            ca[gen.random(k) < 0.7] = 1
+            xb[:, 1], xa[:, 2] = xb[:, 0], xa[:, 1]
         sa, sb = gen.random(k) < 0.5, gen.random(k) < 0.5
         outs = []
         for fn in (crossover_pairs, _crossover_pairs_reference):

@@ -410,14 +410,25 @@ def crossover_pairs(
         # floats as np.linalg.norm(a[:, None] - b[None], axis=-1) in align_positions.
         dx, dy, dz = (z_s[:, :, None, k] - z_l[:, None, :, k] for k in range(3))
         cost_all = np.sqrt((dx * dx + dy * dy) + dz * dz)
-        lsa = _linear_sum_assignment()
         slot_idx = np.arange(n_max)
-        for k, (n_a, n_b) in enumerate(zip(c_s.tolist(), c_l.tolist(), strict=True)):
+        # A one-HAPS parent's assignment is its nearest partner, the first of equal ones, as
+        # linear_sum_assignment picks for a single row; without unmatched HAPS to shuffle
+        # (n_B <= 2) such a pair needs no call of its own.
+        in_b = slot_idx[None, :] < c_l[:, None]
+        first_row = np.where(in_b, cost_all[:, 0, :], np.inf)
+        nearest = np.argmin(first_row, axis=1)
+        single = (c_s == 1) & np.isfinite(np.where(in_b, first_row, 0.0)).all(axis=1)
+        order_all = np.broadcast_to(slot_idx, (k_pairs, n_max)).copy()  # unused slots: any
+        order_all[:, 0] = np.where(single, nearest, 0)
+        order_all[:, 1] = np.where(single & (nearest == 1), 0, 1)
+        lsa = _linear_sum_assignment()
+        for k in np.flatnonzero(~single | (c_l > 2)).tolist():
+            n_a, n_b = int(c_s[k]), int(c_l[k])
             if n_a == 0:
                 order = align_positions(z_s[k, :0], z_l[k, :n_b], "hungarian", rng)
             else:
-                rows, cols = lsa(cost_all[k, :n_a, :n_b])
-                order = cols[np.argsort(rows)]
+                # linear_sum_assignment returns the rows sorted: its columns are in row order
+                order = nearest[k : k + 1] if single[k] else lsa(cost_all[k, :n_a, :n_b])[1]
                 if n_b > n_a:
                     unmatched = np.ones(n_b, dtype=bool)
                     unmatched[order] = False
@@ -425,7 +436,9 @@ def crossover_pairs(
                     if rest.size > 1:
                         rest = rng.permutation(rest)
                     order = np.concatenate([order, rest])
-            x_l_al[k, :n_b] = x_l[k, order]
+            order_all[k, :n_b] = order
+        x_l_al = np.take_along_axis(x_l, order_all[..., None], axis=1)
+        x_l_al[slot_idx[None, :] >= c_l[:, None]] = 0.0
     else:
         for k in range(k_pairs):
             order = align_positions(z_s[k, : c_s[k]], z_l[k, : c_l[k]], settings.alignment, rng)

@@ -96,24 +96,60 @@ def annd_matrix(
     c = np.asarray(counts, dtype=np.int64)
     m, n_max = z.shape[0], z.shape[1]
     active = np.arange(n_max)[None, :] < c[:, None]
+    # Fronts are often full of exact clones (same count, same HAPS in the same slots): a
+    # clone's row and column are its original's, and clones are 0 apart (each HAPS is its
+    # own nearest), as on the diagonal. So the matrix of the distinct individuals, expanded,
+    # holds the same floats at a fraction of the work.
+    if m > 2:
+        key = np.concatenate(
+            [c[:, None].astype(float), np.where(active[..., None], z, 0.0).reshape(m, -1)], axis=1
+        )
+        if np.isfinite(key).all():  # a NaN position is no clone of anything
+            rows = np.ascontiguousarray(key).view(np.dtype((np.void, key.shape[1] * 8)))
+            _, first, inverse = np.unique(rows.reshape(-1), return_index=True, return_inverse=True)
+            if first.size < m:
+                distinct = _annd_distinct(z[first], c[first], active[first], aggregation)
+                inverse = inverse.reshape(-1)
+                return distinct[inverse[:, None], inverse[None, :]]
+    return _annd_distinct(z, c, active, aggregation)
+
+
+def _annd_distinct(
+    z: NDArray[np.float64], c: NDArray[np.int64], active: NDArray[np.bool_], aggregation: str
+) -> NDArray[np.float64]:
+    """:func:`annd_matrix` of ``(m, N_max, 3)`` positions, counts and active slots."""
+    m, n_max = z.shape[0], z.shape[1]
     # Distances between the active HAPS only (distinct ones when a front is full of clones),
     # then gathered per individual: the same subtractions and norms as over all (m, m, N, N)
     # slot pairs, so the result is bit-identical, at a fraction of the work and memory.
     points = z[active].reshape(-1, 3)
+    # Each individual's points form one block of ``points`` (row-major order of ``active``)
+    # unless repeated points are collapsed or an individual has none.
+    blocks = len(points) <= _ANND_UNIQUE_MIN and m > 0 and bool(c.min() > 0)
     if len(points) > _ANND_UNIQUE_MIN:  # many clones: collapse repeated points first
         points, slot = np.unique(points, axis=0, return_inverse=True)
     else:
         slot = np.arange(len(points))
     n_pts = len(points)
-    dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
     # Coordinate by coordinate (contiguous (n, n) differences, not a slow length-3 inner axis):
     # the same subtractions, so the same floats as np.linalg.norm(diff, axis=-1).
     px, py, pz = (np.ascontiguousarray(points[:, k]) for k in range(3))
     dx, dy, dz = px[:, None] - px[None, :], py[:, None] - py[None, :], pz[:, None] - pz[None, :]
-    dist[:n_pts, :n_pts] = np.sqrt((dx * dx + dy * dy) + dz * dz)  # == np.linalg.norm(diff)
-    slots = np.full((m, n_max), n_pts)
+    pair_dist = np.sqrt((dx * dx + dy * dy) + dz * dz)  # == np.linalg.norm(diff)
+    slots = np.full((m, n_max), n_pts)  # slot n_pts: an unused slot
     slots[active] = slot.reshape(-1)
-    to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
+    if blocks:
+        # [point, j]: point to the nearest HAPS of j, the minimum over j's block of rows of the
+        # (exactly symmetric) distances; the minimum is exact, so these are the floats of the
+        # gather below. Row n_pts (unused slots) is never read unmasked.
+        to_nearest = np.empty((n_pts + 1, m))
+        starts = np.concatenate([[0], np.cumsum(c)[:-1]])
+        to_nearest[:n_pts] = np.minimum.reduceat(pair_dist, starts, axis=0).T
+        to_nearest[n_pts] = np.inf
+    else:
+        dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
+        dist[:n_pts, :n_pts] = pair_dist
+        to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
     nearest = np.ascontiguousarray(to_nearest[slots].transpose(0, 2, 1))  # [i, j, k]
     nearest = np.where(active[:, None, :], nearest, 0.0)
     total = nearest.sum(axis=2)
