@@ -220,3 +220,56 @@ def test_projection_counts_the_haps_it_moves():
     np.testing.assert_array_equal(out[0, 0], inside[0])
     assert REGION.contains(out[[0, 1], [1, 0]], tol_m=1e-6).all()
     np.testing.assert_array_equal(out[1, 1], [0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("mode", ["sbx", "blx"])
+def test_the_crossover_type_switch_picks_the_operator(mode):
+    """Every pair crossed, no mutation, two HAPS each: SBX crosses each gene with probability
+    1/2 and copies the others, so about half of the offspring's coordinates are parents'
+    coordinates exactly; BLX-alpha draws every gene afresh, so only the children of a pair
+    whose two parents are the same individual (a few of 20 pairs) copy them."""
+    s = OptimizerSettings(
+        population=40,
+        count_min=2,
+        count_max=2,
+        crossover=mode,
+        crossover_probability=1.0,
+        mutation_probability=0.0,
+    )
+    batches = []
+
+    def objective(haps, active):
+        batches.append(haps.copy())
+        return _objective(haps, active)
+
+    opt = ASDNSGA2(objective, REGION, s, seed=13)
+    opt.step(opt.initialize())
+    parents, children = batches[0][:, :2], batches[1][:, :2]
+    copied = np.mean([np.isin(children[..., k], parents[..., k]) for k in range(3)])
+    if mode == "sbx":
+        assert 0.35 < copied < 0.75
+    else:
+        assert copied < 0.25
+
+
+def test_records_add_up_over_duplicate_re_matings():
+    """Clones on one point above the region, every pair crossed by SBX (equal parents: the
+    children are copies), no mutation: the first 6 children are projected onto one feasible
+    point (12 HAPS moved); 5 of them duplicate the first and are re-mated once (3 more pairs,
+    12 more HAPS moved), after which the retry budget of 1 is spent and 5 are kept."""
+    s = OptimizerSettings(
+        population=6,
+        count_min=2,
+        count_max=2,
+        crossover="sbx",
+        crossover_probability=1.0,
+        mutation_probability=0.0,
+        eliminate_duplicates=True,
+        duplicate_retries=1,
+    )
+    opt = ASDNSGA2(_objective, REGION, s, seed=14)
+    state = opt.initialize()
+    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
+    r = opt.step(state).history[-1]
+    assert (r.duplicates_replaced, r.duplicates_kept) == (5, 5)
+    assert (r.crossover_children, r.sbx_children, r.projected_positions) == (12, 12, 24)
