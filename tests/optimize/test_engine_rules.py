@@ -273,3 +273,26 @@ def test_records_add_up_over_duplicate_re_matings():
     r = opt.step(state).history[-1]
     assert (r.duplicates_replaced, r.duplicates_kept) == (5, 5)
     assert (r.crossover_children, r.sbx_children, r.projected_positions) == (12, 12, 24)
+
+
+def test_mutated_children_add_up_over_duplicate_re_matings():
+    """As above, with every gene mutated by a vanishing step (eta_m = 1e12: about 1e-12 of
+    the box), which changes every child but keeps the clones within the duplicate tolerance:
+    6 children mutated, 5 re-mated (3 more pairs, 6 more mutated), 5 kept."""
+    s = OptimizerSettings(
+        population=6,
+        count_min=2,
+        count_max=2,
+        crossover="sbx",
+        crossover_probability=1.0,
+        mutation="per_gene",
+        mutation_gene_prob=1.0,
+        eta_mutation=1e12,
+        eliminate_duplicates=True,
+        duplicate_retries=1,
+    )
+    opt = ASDNSGA2(_objective, REGION, s, seed=15)
+    state = opt.initialize()
+    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
+    r = opt.step(state).history[-1]
+    assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == (5, 5, 12)
