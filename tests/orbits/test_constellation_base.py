@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime, timedelta, timezone
 
 import numpy as np
 import pytest
@@ -12,11 +12,13 @@ from hapsplan.orbits import (
     DEFAULT_EPOCH_UTC,
     ConstellationBase,
     NominalConstellation,
+    RinexNavConstellation,
     SatelliteSet,
+    TleConstellation,
     default_constellation,
     visible_mask,
 )
-from orbits.orbit_data import WALL_ST_ECEF
+from orbits.orbit_data import BRDC_2015, WALL_ST_ECEF
 
 
 def test_every_source_shares_the_base(almanac, elko):
@@ -121,3 +123,74 @@ def test_visible_mask_of_one_and_of_no_satellite():
     assert one[0, 0]
     none = visible_mask(rx, np.zeros((0, 3)), 10.0)
     assert none.shape == (2, 0) and none.dtype == bool
+
+
+def test_satellite_set_normalises_its_fields():
+    """Lists become tuples of str, ECEF an (M, 3) float copy, the epoch UTC, the source a str,
+    and missing ids empty strings."""
+    ecef = np.array([[1, 2, 3], [4, 5, 6]])
+    cet = timezone(timedelta(hours=1))
+    sats = SatelliteSet(["a", "b"], ["GPS", "GAL"], ecef, datetime(2026, 3, 9, 19, tzinfo=cet), 7)
+    assert sats.names == ("a", "b") and isinstance(sats.names, tuple)
+    assert sats.systems == ("GPS", "GAL") and isinstance(sats.systems, tuple)
+    assert sats.ids == ("", "")
+    assert sats.source == "7"
+    assert sats.epoch_utc == DEFAULT_EPOCH_UTC and sats.epoch_utc.utcoffset() == timedelta(0)
+    assert sats.epoch_utc.hour == 18
+    assert sats.ecef_m.dtype == np.float64
+    floats = np.array([[1.0, 2.0, 3.0]])
+    own = SatelliteSet(("a",), ("GPS",), floats, DEFAULT_EPOCH_UTC, "x")
+    floats[0, 0] = 99.0  # the caller's array stays its own, and writeable
+    assert own.ecef_m[0, 0] == 1.0 and floats.flags.writeable
+    empty = SatelliteSet((), (), [], DEFAULT_EPOCH_UTC, "none")
+    assert len(empty) == 0 and empty.ecef_m.shape == (0, 3)
+    assert NominalConstellation.gps24().ids == ("",) * 24
+
+
+def test_satellite_set_refusals():
+    cases = [
+        (
+            (("a", "b"), ("GPS", "GPS"), np.zeros((2, 2))),
+            "ecef_m must be an (M, 3) array, got shape (2, 2).",
+        ),
+        (
+            (("a", "b"), ("GPS", "GPS"), np.zeros(6)),
+            "ecef_m must be an (M, 3) array, got shape (6,).",
+        ),
+        (
+            (("a",), ("XYZ",), np.zeros((1, 3))),
+            "unknown satellite systems ['XYZ']; expected some of ('GPS', 'GAL', 'BDS', 'GLO').",
+        ),
+        (
+            (("a",), ("gps",), np.zeros((1, 3))),
+            "unknown satellite systems ['gps']; expected some of ('GPS', 'GAL', 'BDS', 'GLO').",
+        ),
+    ]
+    for args, message in cases:
+        with pytest.raises(ValueError) as info:
+            SatelliteSet(*args, DEFAULT_EPOCH_UTC, "x")
+        assert str(info.value) == message
+    with pytest.raises(ValueError) as info:
+        SatelliteSet(("a",), ("GPS",), np.zeros((1, 3)), DEFAULT_EPOCH_UTC, "x", ("G01", "G02"))
+    assert str(info.value) == "ids has 2 entries for 1 satellites."
+
+
+def test_orbit_files_read_as_utf8_with_stray_bytes_replaced(tmp_path):
+    """A Latin-1 byte in a comment (here the header's run-by field) does not stop the reading;
+    unreadable and broken-gzip files are refused with one sentence."""
+    text = BRDC_2015.read_bytes()
+    latin = text.replace(b"CDDIS   ", b"Z\xfcrich  ", 1)
+    assert latin != text and len(latin) == len(text)
+    path = tmp_path / "latin1.15n"
+    path.write_bytes(latin)
+    a = RinexNavConstellation.from_file(path).at(datetime(2015, 10, 7, 1, tzinfo=UTC))
+    b = RinexNavConstellation.from_file(BRDC_2015).at(datetime(2015, 10, 7, 1, tzinfo=UTC))
+    np.testing.assert_array_equal(a.ecef_m, b.ecef_m)
+    with pytest.raises(ValueError) as info:
+        TleConstellation.from_file(tmp_path)
+    assert str(info.value) == f"cannot read orbit file {tmp_path}: Is a directory."
+    broken = tmp_path / "broken.gz"
+    broken.write_bytes(b"\x1f\x8b" + b"not really gzip data")
+    with pytest.raises(ValueError) as info:
+        RinexNavConstellation.from_file(broken)
+    assert str(info.value) == f"{broken} looks gzip-compressed but cannot be decompressed."

@@ -32,3 +32,23 @@ def test_plane_to_ecef_is_a_rotation():
     np.testing.assert_allclose(eq[:, 2], 0.0, atol=1e-6)
     lon = np.arctan2(eq[:, 1], eq[:, 0])
     np.testing.assert_allclose(np.cos(lon - (u + 1.3)), 1.0, atol=1e-12)
+
+
+def test_solve_kepler_on_a_dense_grid_of_high_eccentricities():
+    """Every M of an 801-point grid over [-pi, pi] (M = 0 and +-pi included) at e = 0.8 ... 0.95,
+    where Newton's start matters most, against a bracketing root finder."""
+    m = np.linspace(-math.pi, math.pi, 801)
+    for e in (0.0, 0.5, 0.8, 0.9, 0.95):
+        got = solve_kepler(m, np.full_like(m, e))
+        ref = np.array(
+            [
+                brentq(
+                    lambda x, mk=mk, ee=e: x - ee * math.sin(x) - mk, -math.pi, math.pi, xtol=1e-15
+                )
+                for mk in m
+            ]
+        )
+        # +-pi are the same anomaly: compare on the circle
+        np.testing.assert_allclose(np.sin(got - ref), 0.0, atol=1e-12)
+        np.testing.assert_allclose(np.cos(got - ref), 1.0, atol=1e-12)
+        assert np.all(np.abs(got) <= math.pi + 1e-12)

@@ -513,3 +513,13 @@ def test_rinex_age_limits_given_as_one_number_or_per_system():
     with pytest.raises(ValueError, match="is outside the coverage of"):
         per_system.at(toe_utc + timedelta(seconds=2))
     assert len(brdc_of().at(toe_utc + timedelta(seconds=2))) == 8
+
+
+def test_rinex_age_limits_must_be_positive_and_sets_carry_the_source():
+    for bad in (0.0, -1.0, {"GLO": 0.0}, {"gal": -5.0}):
+        with pytest.raises(ValueError) as info:
+            RinexNavConstellation.from_file(BRDC_2015, max_age_s=bad)
+        assert str(info.value) == "max_age_s must be positive."
+    small = RinexNavConstellation.from_file(BRDC_2015, max_age_s=0.5)
+    toe_utc = datetime(2015, 10, 7, tzinfo=UTC) - timedelta(seconds=17)
+    assert small.at(toe_utc).source == small.source == brdc_of().source

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from datetime import UTC, datetime, timedelta
+import time
+from datetime import UTC, datetime, timedelta, timezone, tzinfo
 
 import pytest
 
 from hapsplan.orbits import DEFAULT_EPOCH_UTC, full_gps_week, leap_seconds
-from hapsplan.orbits.timescales import calendar_s, gpst_s, utc_from_gpst
+from hapsplan.orbits.timescales import as_utc, calendar_s, gpst_s, utc_from_gpst
 
 
 def test_leap_seconds_table():
@@ -117,3 +118,36 @@ def test_calendar_seconds_count_from_the_gps_epoch():
 )
 def test_full_gps_week_at_the_edges(week, reference, expected):
     assert full_gps_week(week, reference) == expected
+
+
+class _NoOffset(tzinfo):
+    """A tzinfo whose utcoffset is None: such a datetime is naive (Python datetime docs)."""
+
+    def utcoffset(self, dt):
+        return None
+
+    def dst(self, dt):
+        return None
+
+
+def test_epochs_must_be_aware_datetimes_and_come_back_in_utc(monkeypatch):
+    with pytest.raises(TypeError) as info:
+        leap_seconds("2022-02-17")
+    assert str(info.value) == "epochs must be datetime objects, got str."
+    unaware = datetime(2022, 2, 17, 12, tzinfo=_NoOffset())
+    with pytest.raises(ValueError) as info:
+        leap_seconds(unaware)
+    assert str(info.value) == (
+        f"epoch {unaware.isoformat()} is naive; pass a tz-aware UTC datetime."
+    )
+    # converted to UTC itself, not to the machine's local time zone
+    monkeypatch.setenv("TZ", "Asia/Tokyo")
+    time.tzset()
+    try:
+        tokyo = datetime(2022, 2, 17, 21, tzinfo=timezone(timedelta(hours=9)))
+        got = as_utc(tokyo)
+        assert got == datetime(2022, 2, 17, 12, tzinfo=UTC)
+        assert got.utcoffset() == timedelta(0) and got.hour == 12
+    finally:
+        monkeypatch.delenv("TZ")
+        time.tzset()
