@@ -19,3 +19,22 @@ def test_importing_the_cli_and_reading_a_config_loads_no_heavy_library():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"imported at start-up: {out.stdout.strip()}"
+
+
+def test_the_cli_reads_and_validates_a_config_file_without_numpy(tmp_path):
+    """Start-up (``import hapsplan.cli`` and a configuration file read, as the start-up
+    benchmark measures it) loads no numpy: numpy comes with a run's scenario."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[output]\nfigures = false\n[optimizer]\nseed = 3\n", encoding="utf-8")
+    code = (
+        "import sys\n"
+        "import hapsplan.cli\n"
+        "from hapsplan.config import load_config\n"
+        f"config = load_config({str(cfg)!r})\n"
+        "assert config.optimizer.seed == 3 and not config.output.figures\n"
+        "hapsplan.cli.build_parser().parse_args(['evaluate', '--haps', '40.7,-74.0,20000'])\n"
+        f"heavy = {(*HEAVY, 'numpy', 'shapely', 'pyproj')!r}\n"
+        "print(','.join(sorted(m for m in heavy if m in sys.modules)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"imported at start-up: {out.stdout.strip()}"

@@ -13,13 +13,11 @@ and error models is :mod:`hapsplan.build`, and into a scenario
 
 from __future__ import annotations
 
-import difflib
 import tomllib
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import tomli_w
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -525,6 +523,8 @@ def _sentence(err: dict, where: str) -> str:
     if err["type"] == "extra_forbidden":
         parent = _model_at(loc[:-1])
         options = sorted(parent.model_fields) if parent else []
+        import difflib  # only for a message
+
         close = difflib.get_close_matches(loc[-1], options, n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
         section = ".".join(loc[:-1]) or "the top level"
@@ -606,6 +606,8 @@ def load_config(path: str | Path) -> RunConfig:
 def _toml_value(value: Any) -> str:
     if isinstance(value, list):  # inline arrays read better than tomli_w's multi-line ones
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    import tomli_w  # only when a configuration is written
+
     return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
 
 

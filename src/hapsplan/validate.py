@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-
-import numpy as np
-from numpy.typing import ArrayLike
+from typing import TYPE_CHECKING
 
 from hapsplan._format import number_text
-from hapsplan.region import HapsRegion
+
+if TYPE_CHECKING:  # the command line imports this module at start-up: no numpy before a run
+    from numpy.typing import ArrayLike
+
+    from hapsplan.region import HapsRegion
 
 __all__ = [
     "GROUND_HEIGHT_M",
@@ -146,6 +148,8 @@ def region_breaches(haps_lla: ArrayLike, region: HapsRegion) -> list[tuple[int, 
         elevation; ``waivable`` is false for a HAPS at or below the ground of ``p_c``.
         The sentence has no final full stop.
     """
+    import numpy as np  # a region check comes with a scenario, which loads numpy anyway
+
     lla = np.asarray(haps_lla, dtype=float).reshape(-1, 3)
     enu = region.from_lla(lla)
     elevation_deg = region.elevation_deg(enu)
