@@ -226,3 +226,45 @@ def test_roi_validation():
         roi_polygon_enu(
             [(40.70, -74.0), (40.71, -73.99), (40.70, -73.99), (40.71, -74.0)], [40.7, -74.0, 0.0]
         )
+
+
+def _cities_for_street_polygon():
+    from hapsplan.build import load_city
+    from hapsplan.config import CityConfig
+    from hapsplan.receivers import interior_roi_lla
+
+    city = City.wall_street()
+    yield "wall-street", city, roi_polygon_enu(WALL_STREET_ROI_LLA, city.origin_lla)
+    for env in ("suburban", "high-rise-urban"):
+        city = load_city(CityConfig(source=f"itu-p1410:{env}", seed=3))
+        yield env, city, roi_polygon_enu(interior_roi_lla(city, 150.0), city.origin_lla)
+
+
+@pytest.mark.parametrize("clearance_m", [0.0, 2.0, 7.5, 10.0])
+def test_street_batch_from_the_nearby_footprints_is_that_of_all_footprints(clearance_m):
+    """The sampling batch (which the receivers of a seed depend on) and the street area are
+    those the union of every footprint gives; the area to rounding, exactly when settled."""
+    from hapsplan.receivers import _street_batch
+
+    for name, city, roi in _cities_for_street_polygon():
+        fps = np.asarray(city.footprints_enu_m, dtype=object)
+        every_m2 = roi.difference(shapely.union_all(fps).buffer(clearance_m)).area
+        for n in (1, 100, 10_000):
+            every = int(min(max(2.0 * n * roi.envelope.area / every_m2, 256), 1_000_000))
+            area_m2, batch = _street_batch(fps, roi, clearance_m, n)
+            assert batch == every, (name, n)
+            assert area_m2 == pytest.approx(every_m2, rel=1e-8), (name, n)
+            # settled by the union of every footprint: the same floats
+            assert _street_batch(fps, roi, clearance_m, n, settle_within=1.0) == (every_m2, every)
+        # the far footprints are left out
+        assert shapely.dwithin(fps, roi, clearance_m).sum() < len(fps), name
+
+
+def test_street_batch_of_a_roi_without_street_is_zero():
+    from hapsplan.receivers import _street_batch
+
+    fps = np.asarray([box(0.0, 0.0, 100.0, 100.0), box(300.0, 0.0, 400.0, 100.0)], dtype=object)
+    assert _street_batch(fps, box(10.0, 10.0, 90.0, 90.0), 2.0, 100) == (0.0, 0)
+    area_m2, batch = _street_batch(fps, box(10.0, 10.0, 200.0, 90.0), 2.0, 100)
+    assert area_m2 == pytest.approx((200.0 - 102.0) * 80.0)
+    assert batch == int(2.0 * 100 * 190.0 * 80.0 / area_m2)

@@ -207,6 +207,36 @@ def _model_box(city: City) -> tuple[float, float, float, float]:
     return float(b[0, 0]), float(b[0, 1]), float(b[1, 0]), float(b[1, 1])
 
 
+def _street_batch(
+    footprints: NDArray[np.object_],
+    roi_enu_m: shapely.Geometry,
+    clearance_m: float,
+    n: int,
+    settle_within: float = 1e-6,
+) -> tuple[float, int]:
+    """Street area of the ROI [m^2] and the number of candidates drawn per sampling batch.
+
+    The street is the ROI less every footprint grown by ``clearance_m``; the batch is twice
+    ``n`` times the ROI's bounding-box share of street, within [256, 10^6]. Only the
+    footprints within ``clearance_m`` of the ROI reach into it once grown, so their union
+    gives the street at a fraction of the cost of the union of the whole city (otherwise the
+    costliest step of building a scenario). The two areas agree to rounding (GEOS nodes
+    overlapping grown footprints a little differently, up to ~1e-9 relative); the batch is the
+    integer part of a quotient, so where that quotient lies within ``settle_within``
+    (relative) of an integer, or there is no street, the union of every footprint settles it
+    and the batch is the one that union gives.
+    """
+    envelope_m2 = roi_enu_m.envelope.area
+    near = footprints[shapely.dwithin(footprints, roi_enu_m, clearance_m)]
+    area = roi_enu_m.difference(shapely.union_all(near).buffer(clearance_m)).area
+    quotient = 2.0 * n * envelope_m2 / area if area > 0.0 else 0.0
+    if area <= 0.0 or abs(quotient - round(quotient)) <= settle_within * quotient:
+        area = roi_enu_m.difference(shapely.union_all(footprints).buffer(clearance_m)).area
+    if area <= 0.0:
+        return area, 0
+    return area, int(min(max(2.0 * n * envelope_m2 / area, 256), 1_000_000))
+
+
 def sample_street_receivers(
     city: City,
     n: int,
@@ -273,15 +303,15 @@ def sample_street_receivers(
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if city.has_ground:
         return _sample_on_ground(city, n, roi_enu_m, clearance_m, height_m, rng, max_batches)
-    street = roi_enu_m.difference(city.footprint_union.buffer(clearance_m))
+    fps = np.asarray(city.footprints_enu_m, dtype=object)
     # (A lower bound on the street area is enough here; holes count as street.)
-    if street.area <= 0.0:
+    street_m2, batch = _street_batch(fps, roi_enu_m, clearance_m, n)
+    if street_m2 <= 0.0:
         raise ReceiverError(f"the ROI has no street area {clearance_m:g} m clear of buildings")
     shapely.prepare(roi_enu_m)
     # Courtyards (footprint holes) are not streets: test against the filled footprints.
-    filled = shapely.polygons(shapely.get_exterior_ring(np.asarray(city.footprints_enu_m)))
+    filled = shapely.polygons(shapely.get_exterior_ring(fps))
     tree = shapely.STRtree(filled)
-    batch = int(min(max(2.0 * n * roi_enu_m.envelope.area / street.area, 256), 1_000_000))
     found: list[NDArray[np.float64]] = []
     got = 0
     for _ in range(max_batches):
