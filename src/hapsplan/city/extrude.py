@@ -100,9 +100,12 @@ def extrude_prisms(
     walls = walls.reshape(2, k, 3).transpose(1, 0, 2).reshape(-1, 3)
     # Roofs: triangulate, then map triangle corners back to the top ring vertices.
     tris = shapely.constrained_delaunay_triangles(polys)
-    tri_parts, tri_poly = shapely.get_parts(tris, return_index=True)
-    tri_xy = shapely.get_coordinates(tri_parts).reshape(-1, 4, 2)[:, :3, :]
-    n_tri = len(tri_parts)
+    # The corners straight from the collections (four per closed triangle, in order): the
+    # same floats as through the triangles as objects, without creating one per triangle.
+    tri_coords, tri_of = shapely.get_coordinates(tris, return_index=True)
+    tri_xy = tri_coords.reshape(-1, 4, 2)[:, :3, :]
+    tri_poly = tri_of[::4]
+    n_tri = len(tri_xy)
     keys_v = np.column_stack([vpoly.astype(np.float64), coords])
     keys_t = np.column_stack([np.repeat(tri_poly, 3).astype(np.float64), tri_xy.reshape(-1, 2)])
     _, inverse = np.unique(np.vstack([keys_v, keys_t]), axis=0, return_inverse=True)
