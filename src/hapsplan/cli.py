@@ -11,6 +11,7 @@ status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -298,10 +299,29 @@ class _GenerationProgress:
             self._bar = None
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    # pymoo, trimesh and matplotlib: imported when the command runs
-    from hapsplan.runner import RunInterrupted, run_experiment
+def _import_run_modules():
+    """The modules of a run, imported with the cyclic garbage collector paused, then frozen.
 
+    Their tens of thousands of objects live as long as the process; a full collection that
+    walks them all (one comes during the scenario build) costs tens of milliseconds and
+    frees nothing. ``gc.freeze`` leaves them out of every later collection.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        import hapsplan.optimize
+        import hapsplan.runner
+        import hapsplan.scenario  # noqa: F401  (run_experiment imports it when it starts)
+    finally:
+        if enabled:
+            gc.enable()
+    gc.freeze()
+    return hapsplan.runner
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    # numpy, shapely and Embree: imported when the command runs
+    runner = _import_run_modules()
     if args.resume is not None:
         config, overrides = None, {}
     else:
@@ -316,7 +336,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
 
     try:
-        run_experiment(
+        runner.run_experiment(
             config,
             args.resume if args.resume is not None else None,
             resume=args.resume is not None,
@@ -324,7 +344,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             overrides=overrides,
             on_summary=answer,
         )
-    except RunInterrupted as exc:
+    except runner.RunInterrupted as exc:
         print(f"hapsplan: {exc}", file=sys.stderr)
         return 130
     finally:

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hapsplan import __version__, export, report
+from hapsplan import __version__
 from hapsplan.config import RunConfig, is_synthetic_city, to_commented_toml
 from hapsplan.optimize import OptimizerSettings
 from hapsplan.rundir import (
@@ -286,10 +286,16 @@ def run_experiment(
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
         if on_summary is not None:
             on_summary(summary)  # the answer first; the files below only draw and export it
+        # the output modules (the report's libraries; shapely and simplekml) are imported
+        # once the answer is written, and the report's only when it is drawn
         if config.output.figures or config.output.report:
+            from hapsplan import report
+
             report.write_all(
                 run_dir, scenario=scenario, summary=summary, config=config, workers=workers
             )
+        from hapsplan import export
+
         export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
