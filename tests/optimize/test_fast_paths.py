@@ -254,3 +254,62 @@ def test_record_counts_match_the_per_count_formulas():
         ref_hist = {int(k): int(np.count_nonzero(counts == k)) for k in np.unique(counts)}
         assert json.dumps(lowest) == json.dumps(ref_lowest)  # NaN-safe, order-sensitive
         assert json.dumps(hist) == json.dumps(ref_hist)
+
+
+def test_survivors_front_indices_are_their_sort_among_themselves():
+    from hapsplan.optimize import OptimizerSettings, fast_non_dominated_sort
+    from hapsplan.optimize.selection import _environmental_selection, environmental_selection
+
+    settings = OptimizerSettings.preset("paper", population=20, generations=5)
+    gen = np.random.default_rng(4)
+    rescued_seen = 0
+    for trial in range(300):
+        q = int(gen.integers(2, 60))
+        n_survive = int(gen.integers(1, q + 1))
+        counts = gen.integers(1, 9, q)
+        f1 = np.round(gen.random(q) * 40.0, int(gen.integers(0, 2)))  # ties
+        f1[gen.random(q) < 0.1] = np.inf
+        if trial % 5 == 0:
+            f1[gen.random(q) < 0.1] = np.nan
+        z = gen.random((q, 8, 3))
+        seed = int(gen.integers(0, 2**31))
+        keep, rescued, ranks = _environmental_selection(
+            f1, counts, z, n_survive, settings, np.random.default_rng(seed)
+        )
+        rescued_seen += rescued
+        own = fast_non_dominated_sort(np.column_stack([f1[keep], counts[keep].astype(float)]))
+        np.testing.assert_array_equal(ranks, own)
+        ref_keep, ref_rescued = environmental_selection(
+            f1, counts, z, n_survive, settings, np.random.default_rng(seed)
+        )
+        np.testing.assert_array_equal(keep, ref_keep)
+        assert rescued == ref_rescued
+    assert rescued_seen > 0  # the elite guard's case is among them
+
+
+def _toy_objective(haps, active):
+    n = active.sum(axis=1)
+    return 60.0 / (1.0 + n) + np.abs(haps[..., :2]).sum(axis=(1, 2)) / (1e5 * n)
+
+
+def test_reused_ranks_and_generator_give_the_run_of_a_fresh_engine_per_step():
+    from hapsplan.optimize import ASDNSGA2, OptimizerSettings, OptimizerState
+    from hapsplan.region import HapsRegion
+
+    region = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
+    settings = OptimizerSettings.preset("paper", population=16, generations=6)
+    # one engine stepping two runs in turn (its remembered ranks and generator belong to the
+    # other run at every step) against a new engine, from the state's JSON, for every step
+    shared = ASDNSGA2(_toy_objective, region, settings, seed=0)
+    runs = [ASDNSGA2(_toy_objective, region, settings, seed=s).initialize() for s in (1, 2)]
+    fresh = list(runs)
+    for _ in range(settings.generations):
+        runs = [shared.step(r) for r in runs]
+        fresh = [
+            ASDNSGA2(_toy_objective, region, settings, seed=0).step(
+                OptimizerState.from_dict(json.loads(json.dumps(r.to_dict())))
+            )
+            for r in fresh
+        ]
+    for a, b in zip(runs, fresh, strict=True):
+        assert json.dumps(a.to_dict()) == json.dumps(b.to_dict())

@@ -12,10 +12,10 @@ from numpy.typing import NDArray
 
 from hapsplan.optimize.operators import crossover_pairs, mutate_population, normalise_to_box
 from hapsplan.optimize.selection import (
+    _environmental_selection,
     crossover_assignment,
     duplicate_mask,
     elite_index,
-    environmental_selection,
     fast_non_dominated_sort,
     ibts,
     nan_to_inf,
@@ -46,9 +46,18 @@ class _FreshPositions:
         return out
 
 
-def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
-    bit_gen = getattr(np.random, state["bit_generator"])()
-    bit_gen.state = copy.deepcopy(state)
+def _rng_from_state(
+    state: dict[str, Any], bit_gen: np.random.BitGenerator | None = None
+) -> np.random.Generator:
+    """A generator that continues from ``state`` (``bit_generator.state``).
+
+    ``bit_gen``, when of the state's kind, is reused (its own state is replaced): a new bit
+    generator seeds itself from the operating system first, which costs more than a
+    generation's selection. The state setter copies the values, so ``state`` stays as it is.
+    """
+    if bit_gen is None or type(bit_gen).__name__ != state["bit_generator"]:
+        bit_gen = getattr(np.random, state["bit_generator"])()
+    bit_gen.state = state
     return np.random.Generator(bit_gen)
 
 
@@ -109,6 +118,12 @@ class ASDNSGA2:
         self.settings = settings if settings is not None else OptimizerSettings.preset("paper")
         self.seed = int(seed)
         self._box = np.array(region.box_enu_m, dtype=float)
+        self._bit_gen: np.random.BitGenerator | None = None  # reused by every step
+        self._settings_dict: tuple[OptimizerSettings, dict[str, Any]] | None = None
+        # (f1, counts, ranks) of the last population a step selected: ranks are a function of
+        # (f1, counts) alone, so the next step reuses them when it starts from that population
+        self._known_ranks: tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]
+        self._known_ranks = (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, np.int64))
 
     # ------------------------------------------------------------------ helpers
     def _dist_coords(self, pos: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -177,12 +192,27 @@ class ASDNSGA2:
             count_histogram=hist,
         )
 
+    def _settings(self) -> dict[str, Any]:
+        """``settings.to_dict()``, computed once per settings object (a fresh copy each call)."""
+        if self._settings_dict is None or self._settings_dict[0] is not self.settings:
+            self._settings_dict = (self.settings, self.settings.to_dict())
+        return dict(self._settings_dict[1])
+
+    def _ranks(self, f1: NDArray[np.float64], counts: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Front indices of ``(f1, N)``: those the last selection found, if of this population."""
+        known_f1, known_counts, ranks = self._known_ranks
+        if np.array_equal(known_f1, f1) and np.array_equal(known_counts, counts):
+            return ranks.copy()
+        return fast_non_dominated_sort(np.column_stack([f1, counts.astype(float)]))
+
     def _check_state(self, state: OptimizerState) -> None:
         # The budget may be extended on resume; everything else must match.
-        theirs = {k: v for k, v in state.settings.items() if k != "generations"}
-        ours = {k: v for k, v in self.settings.to_dict().items() if k != "generations"}
-        if theirs != ours:
-            raise ValueError("state was produced with different optimizer settings")
+        ours = self._settings()
+        if state.settings != ours:
+            theirs = {k: v for k, v in state.settings.items() if k != "generations"}
+            ours.pop("generations", None)
+            if theirs != ours:
+                raise ValueError("state was produced with different optimizer settings")
         p, n_max = self.settings.population, self.settings.count_max
         if state.counts.shape != (p,) or state.positions.shape != (p, n_max, 3):
             raise ValueError("state population does not match the settings' shapes")
@@ -305,12 +335,13 @@ class ASDNSGA2:
         """
         self._check_state(state)
         s = self.settings
-        rng = _rng_from_state(state.rng_state)
+        rng = _rng_from_state(state.rng_state, self._bit_gen)
+        self._bit_gen = rng.bit_generator
         counts = state.counts.astype(np.int64)
         pos = np.array(state.positions, dtype=float)
         f1 = np.array(state.f1, dtype=float)
         z = self._dist_coords(pos)
-        ranks = fast_non_dominated_sort(np.column_stack([f1, counts.astype(float)]))
+        ranks = self._ranks(f1, counts)
         d_dec, d_obj, scd = population_crowding(ranks, z, counts, f1, s, rng)
         stats: dict[str, Any] = {
             "crossover_children": 0,
@@ -353,9 +384,12 @@ class ASDNSGA2:
         pool_pos = np.concatenate([pos, off_pos])
         pool_f1 = np.concatenate([f1, off_f1])
         pool_z = np.concatenate([z, self._dist_coords(off_pos)])  # parents' z is known
-        keep, rescued = environmental_selection(pool_f1, pool_counts, pool_z, s.population, s, rng)
+        keep, rescued, new_ranks = _environmental_selection(
+            pool_f1, pool_counts, pool_z, s.population, s, rng
+        )
         stats["elite_rescued"] = rescued
         new_counts, new_pos, new_f1 = pool_counts[keep], pool_pos[keep], pool_f1[keep]
+        self._known_ranks = (new_f1.copy(), new_counts.copy(), new_ranks)
         generation = state.generation + 1
         record = self._record(generation, new_counts, new_f1, evaluations, stats)
         return OptimizerState(
@@ -363,11 +397,11 @@ class ASDNSGA2:
             counts=new_counts,
             positions=new_pos,
             f1=new_f1,
-            rng_state=copy.deepcopy(rng.bit_generator.state),
+            rng_state=rng.bit_generator.state,  # a new dict on every access
             evaluations=evaluations,
             history=[*state.history, record],
             seed=state.seed,
-            settings=s.to_dict(),
+            settings=self._settings(),
         )
 
     def finalize(self, state: OptimizerState) -> OptimizationResult:

@@ -436,6 +436,27 @@ def environmental_selection(
     elite_rescued : bool
         Whether the elite guard had to intervene.
     """
+    selected, rescued, _ = _environmental_selection(
+        f1, counts, positions_dist, n_survive, settings, rng
+    )
+    return selected, rescued
+
+
+def _environmental_selection(
+    f1: ArrayLike,
+    counts: ArrayLike,
+    positions_dist: ArrayLike,
+    n_survive: int,
+    settings: OptimizerSettings,
+    rng: np.random.Generator,
+) -> tuple[NDArray[np.int64], bool, NDArray[np.int64]]:
+    """:func:`environmental_selection`, and the survivors' front indices among themselves.
+
+    The survivors are whole fronts ``1 .. k-1`` of the pool and part of front ``k`` (or, when
+    the elite is rescued, part of front 1, where the elite lies): every dominator of a
+    survivor lies in an earlier, whole front, so a survivor's front among the survivors is
+    its front in the pool, and the next generation need not sort them again.
+    """
     f = nan_to_inf(f1)
     c = np.asarray(counts, dtype=np.int64)
     z = np.asarray(positions_dist, dtype=float)
@@ -465,7 +486,7 @@ def environmental_selection(
         if not same.any():
             selected[-1] = e
             rescued = True
-    return selected, rescued
+    return selected, rescued, ranks[selected]
 
 
 def _canonical(counts: NDArray[np.int64], pos_norm: NDArray[np.float64]) -> NDArray[np.float64]:
