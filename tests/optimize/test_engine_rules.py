@@ -276,15 +276,15 @@ def test_records_add_up_over_duplicate_re_matings():
 
 
 def test_mutated_children_add_up_over_duplicate_re_matings():
-    """As above, with every gene mutated by a vanishing step (eta_m = 1e12: about 1e-12 of
-    the box), which changes every child but keeps the clones within the duplicate tolerance:
-    6 children mutated, 5 re-mated (3 more pairs, 6 more mutated), 5 kept."""
+    """As above but with no crossover (the children are unprojected copies) and every gene
+    mutated by a vanishing step (eta_m = 1e12: about 1e-12 of the box), which changes every
+    child but keeps the clones within the duplicate tolerance: 6 children mutated and their
+    12 HAPS projected, 5 re-mated (3 more pairs: 6 more mutated, 12 more HAPS), 5 kept."""
     s = OptimizerSettings(
         population=6,
         count_min=2,
         count_max=2,
-        crossover="sbx",
-        crossover_probability=1.0,
+        crossover_probability=0.0,
         mutation="per_gene",
         mutation_gene_prob=1.0,
         eta_mutation=1e12,
@@ -296,3 +296,4 @@ def test_mutated_children_add_up_over_duplicate_re_matings():
     state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
     r = opt.step(state).history[-1]
     assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == (5, 5, 12)
+    assert (r.crossover_children, r.projected_positions) == (0, 24)
