@@ -100,6 +100,8 @@ def test_an_odd_population_makes_as_many_children_as_members():
     assert calls == [7] * 5 and res.evaluations == 35
     assert res.state.counts.shape == (7,) and res.state.positions.shape == (7, 8, 3)
     assert all(r.crossover_children == 8 for r in res.history[1:])  # four pairs crossed
+    # no duplicate elimination: nothing replaced or kept
+    assert all(r.duplicates_replaced == r.duplicates_kept == 0 for r in res.history)
 
 
 def test_duplicates_kept_when_there_are_no_retries():
