@@ -11,8 +11,9 @@ and error models is :mod:`hapsplan.build`, and into a scenario
 :meth:`hapsplan.scenario.Scenario.from_config`.
 """
 
-from __future__ import annotations
-
+# No ``from __future__ import annotations`` in this module: pydantic would then evaluate every
+# field's annotation from its text (compiling each one), a tenth of the time the models take to
+# build at start-up.
 import tomllib
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
