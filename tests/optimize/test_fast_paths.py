@@ -313,3 +313,54 @@ def test_reused_ranks_and_generator_give_the_run_of_a_fresh_engine_per_step():
         ]
     for a, b in zip(runs, fresh, strict=True):
         assert json.dumps(a.to_dict()) == json.dumps(b.to_dict())
+
+
+def _population_crowding_reference(ranks, z, counts, f1, settings, rng):
+    """:func:`population_crowding` as it was: :func:`_front_crowding` front by front."""
+    from hapsplan.optimize.selection import _front_crowding, nan_to_inf
+
+    f = nan_to_inf(f1)
+    out = np.zeros((3, len(ranks)))
+    for rank in np.unique(ranks):
+        idx = np.flatnonzero(ranks == rank)
+        for k, part in enumerate(_front_crowding(z[idx], counts[idx], f[idx], settings, rng)):
+            out[k, idx] = part
+    return tuple(out)
+
+
+@pytest.mark.parametrize("variant", ["paper", "sum", "nearest"])
+def test_population_crowding_bit_identical_to_front_by_front(variant):
+    import dataclasses
+
+    from hapsplan.optimize import OptimizerSettings, fast_non_dominated_sort, population_crowding
+
+    settings = OptimizerSettings.preset("paper", population=20, generations=5)
+    if variant == "sum":
+        settings = dataclasses.replace(settings, cd_aggregation="sum", annd_aggregation="sum")
+    elif variant == "nearest":
+        settings = dataclasses.replace(settings, d_dec_rule="nearest")
+    gen = np.random.default_rng(21)
+    for trial in range(300):
+        p = int(gen.integers(1, 80))
+        counts = gen.integers(1, 9, p)
+        f1 = np.round(gen.random(p) * 40.0, int(gen.integers(0, 3)))  # tied values
+        if trial % 3 == 0:
+            f1[gen.random(p) < 0.2] = np.inf
+        if trial % 7 == 0:
+            f1[gen.random(p) < 0.1] = np.nan
+        if trial % 11 == 0:
+            f1[:] = np.inf  # fronts without a finite value
+        z = gen.random((p, 8, 3))
+        if trial % 4 == 0:  # clones
+            pick = gen.integers(0, p, p)
+            z, counts, f1 = z[pick], counts[pick], f1[pick]
+        ranks = fast_non_dominated_sort(np.column_stack([f1, counts.astype(float)]))
+        if trial % 5 == 0:  # fronts in an order of their own
+            ranks = gen.integers(1, 6, p)
+        seed = int(gen.integers(0, 2**31))
+        rngs = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = population_crowding(ranks, z, counts, f1, settings, rngs[0])
+        ref = _population_crowding_reference(ranks, z, counts, f1, settings, rngs[1])
+        for a, b in zip(got, ref, strict=True):
+            assert a.tobytes() == b.tobytes()
+        assert rngs[0].random() == rngs[1].random()  # the same draws

@@ -123,33 +123,31 @@ def _annd_distinct(
     # then gathered per individual: the same subtractions and norms as over all (m, m, N, N)
     # slot pairs, so the result is bit-identical, at a fraction of the work and memory.
     points = z[active].reshape(-1, 3)
-    # Each individual's points form one block of ``points`` (row-major order of ``active``)
-    # unless repeated points are collapsed or an individual has none.
-    blocks = len(points) <= _ANND_UNIQUE_MIN and m > 0 and bool(c.min() > 0)
     if len(points) > _ANND_UNIQUE_MIN:  # many clones: collapse repeated points first
         points, slot = np.unique(points, axis=0, return_inverse=True)
     else:
         slot = np.arange(len(points))
     n_pts = len(points)
-    # Coordinate by coordinate (contiguous (n, n) differences, not a slow length-3 inner axis):
-    # the same subtractions, so the same floats as np.linalg.norm(diff, axis=-1).
+    dist = np.empty((n_pts + 1, n_pts + 1))  # row/column n_pts: an unused slot
+    dist[n_pts], dist[:, n_pts] = np.inf, np.inf
+    # Coordinate by coordinate (contiguous (n, n) differences, not a slow length-3 inner axis),
+    # in place in two buffers (large temporaries cost more than the arithmetic): the same
+    # operations in the same order as sqrt((dx * dx + dy * dy) + dz * dz), so the same floats
+    # as np.linalg.norm(diff, axis=-1).
     px, py, pz = (np.ascontiguousarray(points[:, k]) for k in range(3))
-    dx, dy, dz = px[:, None] - px[None, :], py[:, None] - py[None, :], pz[:, None] - pz[None, :]
-    pair_dist = np.sqrt((dx * dx + dy * dy) + dz * dz)  # == np.linalg.norm(diff)
-    slots = np.full((m, n_max), n_pts)  # slot n_pts: an unused slot
+    sq = dist[:n_pts, :n_pts]
+    np.subtract.outer(px, px, out=sq)
+    sq *= sq
+    term = np.subtract.outer(py, py)
+    term *= term
+    sq += term
+    np.subtract.outer(pz, pz, out=term)
+    term *= term
+    sq += term
+    np.sqrt(sq, out=sq)
+    slots = np.full((m, n_max), n_pts)
     slots[active] = slot.reshape(-1)
-    if blocks:
-        # [point, j]: point to the nearest HAPS of j, the minimum over j's block of rows of the
-        # (exactly symmetric) distances; the minimum is exact, so these are the floats of the
-        # gather below. Row n_pts (unused slots) is never read unmasked.
-        to_nearest = np.empty((n_pts + 1, m))
-        starts = np.concatenate([[0], np.cumsum(c)[:-1]])
-        to_nearest[:n_pts] = np.minimum.reduceat(pair_dist, starts, axis=0).T
-        to_nearest[n_pts] = np.inf
-    else:
-        dist = np.full((n_pts + 1, n_pts + 1), np.inf)  # row/column n_pts: an unused slot
-        dist[:n_pts, :n_pts] = pair_dist
-        to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
+    to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
     nearest = np.ascontiguousarray(to_nearest[slots].transpose(0, 2, 1))  # [i, j, k]
     nearest = np.where(active[:, None, :], nearest, 0.0)
     total = nearest.sum(axis=2)
@@ -311,13 +309,86 @@ def population_crowding(
     z = np.asarray(positions_dist, dtype=float)
     c = np.asarray(counts, dtype=np.int64)
     f = nan_to_inf(f1)
-    d_dec = np.zeros(len(r))
-    d_obj = np.zeros(len(r))
-    scd = np.zeros(len(r))
-    for rank in np.unique(r):
-        idx = np.flatnonzero(r == rank)
-        d_dec[idx], d_obj[idx], scd[idx] = _front_crowding(z[idx], c[idx], f[idx], settings, rng)
+    if settings.cd_aggregation not in ("mean", "sum"):
+        raise ValueError(f"unknown aggregation {settings.cd_aggregation!r}")
+    # What _front_crowding computes front by front, with the objective-space crowding and the
+    # SCD of all fronts at once: members front by front (by index within a front), the same
+    # random draws in the same order (one tie shuffle per front) and the same floats.
+    n = len(r)
+    if n == 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    order = np.argsort(r, kind="stable")
+    r_s, z_s, c_s, f_s = r[order], z[order], c[order], f[order]
+    starts = np.flatnonzero(np.concatenate([[True], r_s[1:] != r_s[:-1]]))
+    ends = np.append(starts[1:], n)
+    sizes = ends - starts
+    label = np.repeat(np.arange(len(starts)), sizes)
+    d_dec_s = np.empty(n)
+    perms = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        d_mat = annd_matrix(z_s[a:b], c_s[a:b], settings.annd_aggregation)
+        d_dec_s[a:b] = decision_crowding(d_mat, settings.d_dec_rule)
+        perms.append(rng.permutation(b - a))  # objective_crowding's tie shuffle
+    offset = np.repeat(starts, sizes)
+    place = np.empty(n, dtype=np.int64)  # each member's place in its front's shuffle
+    place[np.concatenate(perms) + offset] = np.arange(n) - offset
+    d_obj_s = _objective_crowding_fronts(
+        np.column_stack([f_s, c_s.astype(float)]), label, starts, ends, place, settings
+    )
+    # SCD with each front's own means (np.mean of the front, as special_crowding_distance)
+    mean_dec = np.array([d_dec_s[a:b].mean() for a, b in zip(starts, ends, strict=True)])
+    mean_obj = np.array([d_obj_s[a:b].mean() for a, b in zip(starts, ends, strict=True)])
+    above = (d_dec_s > mean_dec[label]) | (d_obj_s > mean_obj[label])
+    scd_s = np.where(above, np.maximum(d_dec_s, d_obj_s), np.minimum(d_dec_s, d_obj_s))
+    d_dec, d_obj, scd = np.zeros(n), np.zeros(n), np.zeros(n)
+    d_dec[order], d_obj[order], scd[order] = d_dec_s, d_obj_s, scd_s
     return d_dec, d_obj, scd
+
+
+def _objective_crowding_fronts(
+    objectives: NDArray[np.float64],
+    label: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    ends: NDArray[np.int64],
+    place: NDArray[np.int64],
+    settings: OptimizerSettings,
+) -> NDArray[np.float64]:
+    """:func:`objective_crowding` of every front at once, members sorted front by front.
+
+    ``label`` is each member's front, ``starts``/``ends`` the fronts' slices and ``place``
+    each member's position in its front's tie shuffle (``rng.permutation`` there).
+    """
+    f = nan_to_inf(objectives)
+    n, n_obj = f.shape
+    n_fronts = len(starts)
+    first, last = starts[label], ends[label] - 1
+    t = np.arange(n)
+    total = np.zeros(n)
+    for k in range(n_obj):
+        v = f[:, k].copy()
+        finite = np.isfinite(v)
+        if not finite.all():
+            lo, hi = np.full(n_fronts, np.inf), np.full(n_fronts, -np.inf)
+            np.minimum.at(lo, label[finite], v[finite])
+            np.maximum.at(hi, label[finite], v[finite])
+            with np.errstate(invalid="ignore"):  # fronts without a finite value: 0
+                fill = np.where(np.isfinite(lo), hi + np.maximum(hi - lo, 1.0), 0.0)
+            v[~finite] = fill[label[~finite]]
+        # within a front: ascending, ties in shuffle order (the stable sort of the shuffle)
+        srt = np.lexsort((place, v, label))
+        vs = v[srt]
+        span = vs[ends - 1] - vs[starts]
+        spread = (ends - starts > 1) & (span > 0.0)
+        contrib_s = np.ones(n)
+        inner = spread[label] & (t > first) & (t < last)
+        ti = t[inner]
+        contrib_s[inner] = (vs[ti + 1] - vs[ti - 1]) / span[label[inner]]
+        contrib_s[starts[spread]] = 1.0
+        contrib_s[ends[spread] - 1] = 0.0
+        contrib = np.empty(n)
+        contrib[srt] = contrib_s
+        total += contrib
+    return total / n_obj if settings.cd_aggregation == "mean" else total
 
 
 def ibts(ranks: ArrayLike, scd: ArrayLike, n: int, rng: np.random.Generator) -> NDArray[np.int64]:
