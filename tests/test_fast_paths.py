@@ -249,7 +249,7 @@ def test_los_segments_are_los_pairs():
     src[:50] = rx[:50]  # zero-length segments
     for threads in (1, 2):
         ref = los_pairs(sc.city.engine, rx, src, n_threads=threads)
-        got = los_segments(sc.city.engine, rx.T, src.T - rx.T, n_threads=threads)
+        got = los_segments(sc.city.engine, rx, src - rx, n_threads=threads)
         assert np.array_equal(got, ref)
     assert 0.05 < ref.mean() < 0.95  # both verdicts occur
 
@@ -302,8 +302,12 @@ def test_crlb_batch_is_the_plain_formula_over_every_slot():
     assert got.tobytes() == ref.tobytes()
     assert first.tobytes() == ref[:, :35].tobytes()
     assert np.isfinite(ref).mean() > 0.5
-    # one candidate alone, and the public links of the batch
+    # one candidate alone, a batch without any HAPS, and the public links of the batch
     assert sc.crlb_batch_m(haps[17:18], active[17:18]).tobytes() == ref[:, 17:18].tobytes()
+    none = np.zeros((3, n_slots), dtype=bool)
+    plain_none = _plain_crlb_batch(sc, haps[:3], none)
+    assert sc.crlb_batch_m(haps[:3], none).tobytes() == plain_none.tobytes()
+    assert sc.mean_crlb_m(haps[:3], none).tobytes() == plain_none[0].mean(-1).tobytes()
     links = sc.haps_links(haps, active)
     rx = sc.receivers_enu_m
     c, n, k = np.nonzero(links["visible"])

@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from functools import cached_property, partial
+from itertools import repeat
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -76,6 +77,22 @@ def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
     """
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     return np.sqrt((x * x + y * y) + z * z)
+
+
+def _row_keys(*arrays: NDArray[Any]) -> list[bytes]:
+    """``[a[i].tobytes() + b[i].tobytes() + ... for i]`` of arrays with one first axis, at once.
+
+    The rows' bytes in C order, concatenated, as dictionary keys of a memo.
+    """
+    n = len(arrays[0])
+    if n == 0:
+        return []
+    flat = np.concatenate(
+        [np.ascontiguousarray(a).reshape(n, -1).view(np.uint8) for a in arrays], axis=1
+    )
+    if flat.shape[1] == 0:
+        return [b""] * n
+    return flat.view(np.dtype((np.void, flat.shape[1]))).ravel().tolist()
 
 
 def _utc_text(epoch: datetime) -> str:
@@ -568,40 +585,41 @@ class Scenario:
         """
         n_rows, n_rx = visible.shape
         cache, lock = self._los_cache
-        keys = [p.tobytes() for p in pos]
+        keys = _row_keys(pos)
+        rows = list(map(cache.get, keys))
         los = np.zeros((n_rows, n_rx), dtype=bool)
-        known_rows, known, first, new_rows, repeats = [], [], {}, [], []
-        for a, key in enumerate(keys):
-            row = cache.get(key)
-            if row is not None:
-                known_rows.append(a)
-                known.append(row)
-            elif key in first:
-                repeats.append((a, first[key]))
-            else:
-                first[key] = a
-                new_rows.append(a)
+        known_rows = [a for a, row in enumerate(rows) if row is not None]
         if known_rows:
-            los[known_rows] = np.frombuffer(b"".join(known), dtype=bool).reshape(-1, n_rx)
+            known = b"".join([rows[a] for a in known_rows])
+            los[known_rows] = np.frombuffer(known, dtype=bool).reshape(-1, n_rx)
+        first: dict[bytes, int] = {}  # a position's first row among the unknown ones
+        repeats = []
+        for a in range(n_rows) if len(known_rows) < n_rows else ():
+            if rows[a] is None and first.setdefault(keys[a], a) != a:
+                repeats.append(a)
+        new_rows = list(first.values())
         if new_rows:
             new = np.array(new_rows)
             row_of, rx_index = np.nonzero(visible[new])
             if row_of.size:
                 # the rays of City.los_pairs(rx, src) from src - rx (visibility.los_segments)
-                rx_t = self._slot_frames[0][:, rx_index]
+                rx = np.take(self.receivers_enu_m, rx_index, axis=0)
                 fresh = np.zeros((len(new), n_rx), dtype=bool)
                 fresh[row_of, rx_index] = los_segments(
-                    self.city.engine, rx_t, pos[new[row_of]].T - rx_t
+                    self.city.engine, rx, np.take(pos, new[row_of], axis=0) - rx
                 )
                 los[new] = fresh
             limit = max(1024, min(_MEMO_MAX, _LOS_CACHE_BYTES // max(n_rx, 1)))
+            fresh_bytes = los[new].tobytes()
             with lock:
-                for a in new_rows:
-                    cache[keys[a]] = los[a].tobytes()
+                cache.update(
+                    (keys[a], fresh_bytes[i * n_rx : (i + 1) * n_rx])
+                    for i, a in enumerate(new_rows)
+                )
                 while len(cache) > limit:
                     del cache[next(iter(cache))]  # oldest first
-        for a, b in repeats:
-            los[a] = los[b]
+        if repeats:
+            los[repeats] = los[[first[keys[a]] for a in repeats]]
         return los
 
     @cached_property
@@ -889,14 +907,13 @@ class Scenario:
         act = np.ones(haps.shape[:2], bool) if active is None else np.asarray(active, bool)
         if n_cand == 0 or act.shape != haps.shape[:2]:
             return self.aggregate_over_epochs(batch(haps, active).mean(axis=-1))
-        keys = [haps[c].tobytes() + act[c].tobytes() for c in range(n_cand)]
-        out = np.array([memo.get(k, np.nan) for k in keys])
+        keys = _row_keys(haps, act)  # haps[c].tobytes() + act[c].tobytes()
+        out = np.array(list(map(memo.get, keys, repeat(np.nan))), dtype=float)
         todo = np.flatnonzero(np.isnan(out))
         if todo.size:
             new = self.aggregate_over_epochs(batch(haps[todo], act[todo]).mean(axis=-1))
             out[todo] = new
-            for c, value in zip(todo, new, strict=True):
-                memo[keys[c]] = float(value)
+            memo.update(zip([keys[c] for c in todo], new.tolist(), strict=True))
             while len(memo) > _MEMO_MAX:
                 del memo[next(iter(memo))]  # oldest first
         return out

@@ -287,33 +287,26 @@ def _segments_f32(
     positive in float32 exactly when it is in float64 (a nonzero ``dist - offset`` is at least
     an ulp of the offset, far above float32's smallest subnormal).
     """
-    return _segments_f32_planes(rx_enu_m.T, src_enu_m.T - rx_enu_m.T, start_offset_m)
+    return _segments_f32_from(rx_enu_m, src_enu_m - rx_enu_m, start_offset_m)
 
 
-def _segments_f32_planes(
-    rx_t: NDArray[np.float64], d_t: NDArray[np.float64], start_offset_m: float
+def _segments_f32_from(
+    rx_enu_m: NDArray[np.float64], d: NDArray[np.float64], start_offset_m: float
 ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
-    """:func:`_segments_f32` from receivers and displacements ``src - rx``, (3, R) each.
+    """:func:`_segments_f32` from receivers and their displacements ``d = src - rx``, (R, 3).
 
-    Coordinate by coordinate, so every operation runs along the R rays rather than over
-    rows of three; the same float64 operations as :func:`_segments` (the range adds
-    ``(dx^2 + dz^2) + dy^2``, the order in which ``np.einsum("ij,ij->i")`` adds a contiguous
-    length-3 axis), each result rounded to float32 once as it is written
-    (``tests/test_fast_paths.py``).
+    ``d`` is overwritten (with the unit directions in float64).
     """
-    dx, dy, dz = d_t
-    dist = np.sqrt((dx * dx + dz * dz) + dy * dy)
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))  # pragma: no mutate (§2.3-7)
     inv = np.zeros_like(dist)
     np.divide(1.0, dist, out=inv, where=dist > 0.0)  # pragma: no mutate (§2.3-13)
-    u = d_t * inv
-    n = len(dist)
+    d *= inv[:, None]
+    n = len(d)
     origins = np.empty((n, 3), dtype=np.float32)
-    np.add(u * start_offset_m, rx_t, out=origins.T)
-    directions = np.empty((n, 3), dtype=np.float32)
-    directions.T[...] = u
+    np.add(d * start_offset_m, rx_enu_m, out=origins)
     lengths = np.empty(n, dtype=np.float32)
     np.subtract(dist, start_offset_m, out=lengths)
-    return origins, directions, lengths
+    return origins, d.astype(np.float32), lengths
 
 
 def _as_points(a: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -359,30 +352,31 @@ def los_pairs(
     src = _as_points(src_enu_m, "src_enu_m")
     if rx.shape != src.shape:
         raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
-    return los_segments(engine, rx.T, src.T - rx.T, n_threads=n_threads)
+    return los_segments(engine, rx, src - rx, n_threads=n_threads)
 
 
 def los_segments(
     engine: OcclusionEngine,
-    rx_t: NDArray[np.float64],
-    d_t: NDArray[np.float64],
+    rx_enu_m: NDArray[np.float64],
+    d_enu_m: NDArray[np.float64],
     *,
     n_threads: int | None = None,
 ) -> NDArray[np.bool_]:
     """:func:`los_pairs` of receivers and their displacements to the sources, unchecked.
 
-    For callers that already hold ``src - rx`` (the scenario's HAPS links): with
-    ``d_t = (src - rx).T`` the verdicts are those of ``los_pairs(engine, rx, src)``, bit for
-    bit (the same rays). The inputs are not checked: they must be finite.
+    For callers that already hold the end points (the scenario's HAPS links): with
+    ``d_enu_m = src - rx`` the verdicts are those of ``los_pairs(engine, rx, src)``, bit for
+    bit (the same rays). The inputs are not checked: they must be finite, C-contiguous
+    float64, and ``d_enu_m`` is overwritten.
 
     Parameters
     ----------
     engine : OcclusionEngine
         Occluders in the same ENU frame.
-    rx_t : (3, R) float
-        Receiver positions, coordinate by coordinate [m].
-    d_t : (3, R) float
-        Source minus receiver, coordinate by coordinate [m].
+    rx_enu_m : (R, 3) float
+        Receiver positions [m].
+    d_enu_m : (R, 3) float
+        Source minus receiver [m].
     n_threads : int, optional
         Threads for large batches; the answer does not depend on it.
 
@@ -391,26 +385,26 @@ def los_segments(
     (R,) bool
         True = line of sight.
     """
-    n = d_t.shape[1]
+    n = len(d_enu_m)
     threads = engine.n_threads if n_threads is None else n_threads  # pragma: no mutate (§2.3-12)
     threads = max(1, int(threads))  # pragma: no mutate (§2.3-12)
     if threads == 1 or n < PARALLEL_MIN_RAYS or _nested():  # pragma: no mutate (§2.3-12)
-        return _los_serial(engine, rx_t, d_t)
+        return _los_serial(engine, rx_enu_m, d_enu_m)
     # Split the whole pipeline (float64 set-up, cast, Embree) over the threads.
     out = np.empty(n, dtype=bool)
 
     def work(s: slice) -> None:
-        out[s] = _los_serial(engine, rx_t[:, s], d_t[:, s])
+        out[s] = _los_serial(engine, rx_enu_m[s], d_enu_m[s])
 
     split_over_threads(n, threads, work)
     return out
 
 
 def _los_serial(
-    engine: OcclusionEngine, rx_t: NDArray[np.float64], d_t: NDArray[np.float64]
+    engine: OcclusionEngine, rx: NDArray[np.float64], d: NDArray[np.float64]
 ) -> NDArray[np.bool_]:
-    """LOS of segments (receivers and displacements, (3, R) each) on the calling thread."""
-    origins, u, length = _segments_f32_planes(rx_t, d_t, RAY_START_OFFSET_M)
+    """LOS of segments (receivers and displacements ``src - rx``) on the calling thread."""
+    origins, u, length = _segments_f32_from(rx, d, RAY_START_OFFSET_M)
     live = length > 0.0  # pragma: no mutate (§2.3-13)
     if live.all():
         return ~engine.occluded(origins, u, length, n_threads=1)  # pragma: no mutate (§2.3-12)
