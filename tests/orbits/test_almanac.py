@@ -349,3 +349,14 @@ def test_week_rollover_zero_is_the_first_gps_epoch():
     with pytest.raises(ValueError) as info:
         AlmanacConstellation.from_yuma(YUMA, week_rollover=-1)
     assert str(info.value) == "week_rollover must be >= 0, got -1."
+
+
+def test_an_almanac_across_the_2019_rollover_names_the_first_records_rollover(tmp_path):
+    """Records of week 1023 and week 0 around the rollover of 2019-04-07 (GPS week 2048) are
+    GPS weeks 2047 and 2048; the source names the rollover of the file's first record."""
+    ref = datetime(2019, 4, 10, tzinfo=UTC)
+    for first, second, weeks, k in (("1023", "0", (2047, 2048), 1), ("0", "1023", (2048, 2047), 2)):
+        text = _records_text(2, week={0: f"week:  {first}", 1: f"week:  {second}"})
+        cons = AlmanacConstellation.from_yuma(_write(tmp_path, text), reference_utc=ref)
+        assert cons.full_weeks == weeks
+        assert f"(GPS week {weeks[0]}, rollover {k} from 2019-04-10, toa 405504 s;" in cons.source

@@ -117,17 +117,19 @@ def test_gps24_slots_move_prograde_on_fixed_inertial_planes(hours):
 
 
 @pytest.mark.parametrize(
-    ("cons", "system", "a_m", "inc_deg", "mu"),
+    ("build", "system", "a_m", "inc_deg", "mu"),
     [
-        (NominalConstellation.galileo(), "GAL", 29_600e3, 56.0, 3.986004418e14),
-        (NominalConstellation.beidou_meo(), "BDS", 27_906e3, 55.0, 3.986004418e14),
-        (NominalConstellation.glonass(), "GLO", 25_510e3, 64.8, 3.9860044e14),
+        ("galileo", "GAL", 29_600e3, 56.0, 3.986004418e14),
+        ("beidou_meo", "BDS", 27_906e3, 55.0, 3.986004418e14),
+        ("glonass", "GLO", 25_510e3, 64.8, 3.9860044e14),
     ],
 )
-def test_walker_24_3_1_planes_and_phases(cons, system, a_m, inc_deg, mu):
+def test_walker_24_3_1_planes_and_phases(build, system, a_m, inc_deg, mu):
     """Walker delta i:24/3/1 (Walker 1984): planes p = 0, 1, 2 at RAAN 120 p deg, 8 slots 45
     deg apart, and plane p phased by 360 F p / T = 15 p deg; at the SPS PS epoch (zero phase)
-    and three hours later (phase + n t)."""
+    and three hours later (phase + n t). Built inside the test, not at collection, so that a
+    mutation test (which switches the mutant on per test) checks the mutated builder."""
+    cons = getattr(NominalConstellation, build)()
     assert cons.names == tuple(f"{system} nominal {p}{s}" for p in "ABC" for s in range(1, 9))
     assert cons.systems == (system,) * 24
     plane = np.repeat([0, 1, 2], 8)

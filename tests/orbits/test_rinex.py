@@ -276,15 +276,17 @@ def test_rinex_skips_qzss_sbas_navic_and_unhealthy_glonass(tmp_path):
     navic = ["I02" + gps[0][3:]] + gps[1:]
     sick = [glo[0], glo[1][:61] + " 1.000000000000E+00"] + glo[2:]
     assert block_values(sick, v3)[6] == 1.0
+    # unhealthy GLONASS records first (all later records still read) and last (counted on top
+    # of the unhealthy Kepler records before it)
     extra = [qzss, sbas, qzss, navic, sick]
-    cons = RinexNavConstellation.from_file(_nav(tmp_path, header, extra + blocks))
+    cons = RinexNavConstellation.from_file(_nav(tmp_path, header, extra + blocks + [sick]))
     assert cons.skipped == {
         "QZSS records": 2,
         "SBAS records": 1,
         "NavIC records": 1,
-        "unhealthy records": 5,
+        "unhealthy records": 6,
     }
-    assert "; skipped 2 QZSS records, 1 SBAS records, 1 NavIC records, 5 unhealthy records)" in (
+    assert "; skipped 2 QZSS records, 1 SBAS records, 1 NavIC records, 6 unhealthy records)" in (
         cons.source
     )
     assert cons.satellite_ids == RinexNavConstellation.from_file(ELKO_2018).satellite_ids
@@ -377,6 +379,17 @@ def test_rinex_select_keeps_records_sources_skips_and_age_limits(tmp_path):
     assert kept.source == elko.source and kept.skipped == elko.skipped
     for epoch in (ELKO_EPOCH, ELKO_EPOCH + timedelta(minutes=40)):
         _same_positions(kept, cut, epoch)
+    glonass_tocs = [
+        datetime(*map(int, b[0][4:23].split()), tzinfo=UTC) for b in blocks if b[0][0] == "R"
+    ]
+    glo_file = RinexNavConstellation.from_file(
+        _nav(tmp_path, header, [b for b in blocks if b[0][0] == "R"], "glo.rnx")
+    )
+    for toc in glonass_tocs:  # every GLONASS record is kept: each is used at its own epoch
+        sats, ref = kept.at(toc), glo_file.at(toc)
+        rows = [k for k, sid in enumerate(sats.ids) if sid[0] == "R"]
+        assert tuple(sats.ids[k] for k in rows) == ref.ids
+        np.testing.assert_array_equal(sats.ecef_m[rows], ref.ecef_m)
     glo_only = elko.select("GLO")
     assert set(glo_only.systems) == {"GLO"}
     _same_positions(glo_only, cut.select("GLO"), ELKO_EPOCH)
