@@ -67,6 +67,9 @@ def fast_non_dominated_sort(objectives: ArrayLike) -> NDArray[np.int64]:
 #: Fronts with more active HAPS than this have their repeated points collapsed before the
 #: pairwise distances of :func:`annd_matrix` (bounds its memory; below, sorting costs more).
 _ANND_UNIQUE_MIN = 512
+#: :func:`population_crowding` computes the ANND of consecutive fronts with at most this many
+#: active HAPS together in one call (a call costs more than the pairs across fronts it adds).
+_ANND_BATCH_POINTS = 128
 
 
 def annd_matrix(
@@ -100,7 +103,8 @@ def annd_matrix(
     # clone's row and column are its original's, and clones are 0 apart (each HAPS is its
     # own nearest), as on the diagonal. So the matrix of the distinct individuals, expanded,
     # holds the same floats at a fraction of the work.
-    if m > 2:
+    # (a clone shares its first HAPS' east coordinate: only then look for clones at all)
+    if m > 2 and len(set(z[:, 0, 0].tolist())) < m:
         key = np.concatenate(
             [c[:, None].astype(float), np.where(active[..., None], z, 0.0).reshape(m, -1)], axis=1
         )
@@ -128,15 +132,12 @@ def _annd_distinct(
     else:
         slot = np.arange(len(points))
     n_pts = len(points)
-    dist = np.empty((n_pts + 1, n_pts + 1))  # row/column n_pts: an unused slot
-    dist[n_pts], dist[:, n_pts] = np.inf, np.inf
     # Coordinate by coordinate (contiguous (n, n) differences, not a slow length-3 inner axis),
     # in place in two buffers (large temporaries cost more than the arithmetic): the same
     # operations in the same order as sqrt((dx * dx + dy * dy) + dz * dz), so the same floats
     # as np.linalg.norm(diff, axis=-1).
     px, py, pz = (np.ascontiguousarray(points[:, k]) for k in range(3))
-    sq = dist[:n_pts, :n_pts]
-    np.subtract.outer(px, px, out=sq)
+    sq = np.subtract.outer(px, px)
     sq *= sq
     term = np.subtract.outer(py, py)
     term *= term
@@ -145,6 +146,9 @@ def _annd_distinct(
     term *= term
     sq += term
     np.sqrt(sq, out=sq)
+    dist = np.empty((n_pts + 1, n_pts + 1))  # row/column n_pts: an unused slot
+    dist[n_pts], dist[:, n_pts] = np.inf, np.inf
+    dist[:n_pts, :n_pts] = sq
     slots = np.full((m, n_max), n_pts)
     slots[active] = slot.reshape(-1)
     to_nearest = dist[:, slots].min(axis=2)  # [point, j]: point to the nearest HAPS of j
@@ -325,9 +329,22 @@ def population_crowding(
     label = np.repeat(np.arange(len(starts)), sizes)
     d_dec_s = np.empty(n)
     perms = []
+    # ANND of consecutive small fronts in one call (a pair's distance does not depend on the
+    # others of the call), each front's block cut out of it
+    points = np.cumsum(np.concatenate([[0], c_s]))
+    batch_start, d_mat = 0, np.zeros((0, 0))
     for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
-        d_mat = annd_matrix(z_s[a:b], c_s[a:b], settings.annd_aggregation)
-        d_dec_s[a:b] = decision_crowding(d_mat, settings.d_dec_rule)
+        if b > batch_start + len(d_mat):
+            batch_end = b
+            while batch_end < n:
+                after = int(ends[np.searchsorted(ends, batch_end, side="right")])
+                if points[after] - points[a] > _ANND_BATCH_POINTS:
+                    break
+                batch_end = after
+            batch_start = a
+            d_mat = annd_matrix(z_s[a:batch_end], c_s[a:batch_end], settings.annd_aggregation)
+        block = d_mat[a - batch_start : b - batch_start, a - batch_start : b - batch_start]
+        d_dec_s[a:b] = decision_crowding(block, settings.d_dec_rule)
         perms.append(rng.permutation(b - a))  # objective_crowding's tie shuffle
     offset = np.repeat(starts, sizes)
     place = np.empty(n, dtype=np.int64)  # each member's place in its front's shuffle
