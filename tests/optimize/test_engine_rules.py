@@ -255,15 +255,17 @@ def test_the_crossover_type_switch_picks_the_operator(mode):
 
 
 def test_records_add_up_over_duplicate_re_matings():
-    """Clones on one point above the region, every pair crossed by SBX (equal parents: the
+    """Clones on one point above the region, every pair crossed by SBX (the heuristic with
+    thresholds of -1 assigns it to every parent of the single front; equal parents: the
     children are copies), no mutation: the first 6 children are projected onto one feasible
-    point (12 HAPS moved); 5 of them duplicate the first and are re-mated once (3 more pairs,
-    12 more HAPS moved), after which the retry budget of 1 is spent and 5 are kept."""
+    point (12 HAPS moved); 5 of them duplicate the first and are re-mated once (3 more pairs
+    by SBX, 12 more HAPS moved), after which the retry budget of 1 is spent and 5 are kept."""
     s = OptimizerSettings(
         population=6,
         count_min=2,
         count_max=2,
-        crossover="sbx",
+        d_dec_threshold=-1.0,
+        d_obj_threshold=-1.0,
         crossover_probability=1.0,
         mutation_probability=0.0,
         eliminate_duplicates=True,
@@ -272,6 +274,7 @@ def test_records_add_up_over_duplicate_re_matings():
     opt = ASDNSGA2(_objective, REGION, s, seed=14)
     state = opt.initialize()
     state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
+    state.f1[:] = state.f1[0]  # clones: one front
     r = opt.step(state).history[-1]
     assert (r.duplicates_replaced, r.duplicates_kept) == (5, 5)
     assert (r.crossover_children, r.sbx_children, r.projected_positions) == (12, 12, 24)
@@ -299,3 +302,41 @@ def test_mutated_children_add_up_over_duplicate_re_matings():
     r = opt.step(state).history[-1]
     assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == (5, 5, 12)
     assert (r.crossover_children, r.projected_positions) == (0, 24)
+
+
+@pytest.mark.parametrize(("tol", "expected"), [(1e-3, (5, 5, 12)), (None, (0, 0, 6))])
+def test_the_duplicate_tolerance_is_the_settings(tol, expected):
+    """As above with a small mutation step (eta_m = 1e6: about 1e-6 of the box, metres on
+    the ground): the children are duplicates within a tolerance of 1e-3 (box-normalised) but
+    not within the default 1e-9."""
+    extra = {} if tol is None else {"duplicate_tol": tol}
+    s = OptimizerSettings(
+        population=6,
+        count_min=2,
+        count_max=2,
+        crossover_probability=0.0,
+        mutation="per_gene",
+        mutation_gene_prob=1.0,
+        eta_mutation=1e6,
+        eliminate_duplicates=True,
+        duplicate_retries=1,
+        **extra,
+    )
+    opt = ASDNSGA2(_objective, REGION, s, seed=15)
+    state = opt.initialize()
+    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
+    r = opt.step(state).history[-1]
+    assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == expected
+
+
+def test_records_number_the_generations_and_report_elite_rescues():
+    """Every record carries its generation. Small paper-preset runs fill front 1 with clones,
+    so the elite guard has to step in now and then (generation 17 of this seed); with the
+    guard off no record reports a rescue."""
+    s = OptimizerSettings.preset("paper", population=10, generations=30)
+    res = ASDNSGA2(_objective, REGION, s, seed=0).run()
+    assert [r.generation for r in res.history] == list(range(31))
+    assert any(r.elite_rescued for r in res.history)
+    assert res.settings == s
+    off = OptimizerSettings.preset("paper", population=10, generations=30, keep_elite=False)
+    assert not any(r.elite_rescued for r in ASDNSGA2(_objective, REGION, off, seed=0).run().history)
