@@ -297,10 +297,13 @@ def test_crlb_batch_is_the_plain_formula_over_every_slot():
     active[20] = active[40]
     haps[30, 0] = haps[31, 4]  # one HAPS in two candidates
     first = sc.crlb_batch_m(haps[:35], active[:35])  # fills the LOS cache
-    got = sc.crlb_batch_m(haps, active)  # partly from it
+    got = sc.crlb_batch_m(haps, active)  # partly from it; any patterns
     ref = _plain_crlb_batch(sc, haps, active)
     assert got.tobytes() == ref.tobytes()
     assert first.tobytes() == ref[:, :35].tobytes()
+    # only the count encoding's patterns (the first slots active), some repeated, some empty
+    sc._los_cache[0].clear()
+    assert sc.crlb_batch_m(haps[11:], active[11:]).tobytes() == ref[:, 11:].tobytes()
     assert np.isfinite(ref).mean() > 0.5
     # one candidate alone, a batch without any HAPS, and the public links of the batch
     assert sc.crlb_batch_m(haps[17:18], active[17:18]).tobytes() == ref[:, 17:18].tobytes()

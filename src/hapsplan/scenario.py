@@ -11,10 +11,14 @@ What is computed once, when the scenario is built:
 * the affine map from the HAPS-region frame (ENU about the region centre ``p_c``) to the
   city frame, and each receiver's up vector in the city frame.
 
-What is computed per HAPS candidate batch: one ray per (candidate, HAPS, receiver) link
-above the receiver's elevation mask, the HAPS Fisher summaries, and the closed-form CRLB of
-satellites plus HAPS. HAPS are quasi-stationary, so their LOS is computed once and reused
-for every epoch of a multi-epoch scenario.
+What is computed per HAPS candidate batch: the links of the active HAPS slots only, one ray
+per link above the receiver's elevation mask from a HAPS position the scenario has not seen
+before (a link's verdict depends only on its two ends, and the optimiser's children keep
+many of their parents' HAPS, so the verdicts of a known position are reused; the new rays of
+a batch go to the engine in one call), the HAPS Fisher summaries, and the closed-form CRLB
+of satellites plus HAPS. HAPS are quasi-stationary, so their LOS is computed once and
+reused for every epoch of a multi-epoch scenario. Every value is the one of the plain
+formula over all slots, bit for bit (``tests/test_fast_paths.py``).
 """
 
 from __future__ import annotations
