@@ -46,6 +46,7 @@ References
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +126,9 @@ def _ecef_to_lla_groups(ecef_m: NDArray[np.float64], groups: _Groups) -> NDArray
     """
     x, y, z0 = ecef_m[..., 0], ecef_m[..., 1], ecef_m[..., 2]
     r2 = x**2 + y**2
+    if z0.size <= _SCALAR_POINTS:
+        z, v = _fixed_point_scalar(r2, z0, groups)
+        return _lla_from_fixed_point(x, y, r2, z, v)
     z = z0.copy()
     v = np.full_like(z, WGS84_A_M)
     live = [True] * len(groups)
@@ -141,10 +145,56 @@ def _ecef_to_lla_groups(ecef_m: NDArray[np.float64], groups: _Groups) -> NDArray
         if not _settle(converged, groups, live):
             break
         mask = _live_mask(z.shape[-1], groups, live)
+    return _lla_from_fixed_point(x, y, r2, z, v)
+
+
+def _lla_from_fixed_point(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    r2: NDArray[np.float64],
+    z: NDArray[np.float64],
+    v: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Latitude, longitude [deg] and height [m] from the converged fixed point of ecef_to_lla."""
     lat = np.arctan2(z, np.sqrt(r2))
     lon = np.arctan2(y, x)
     h = np.sqrt(r2 + z**2) - v
     return np.stack([np.degrees(lat), np.degrees(lon), h], axis=-1)
+
+
+#: Batches of at most this many points run the fixed-point iteration of
+#: :func:`_ecef_to_lla_groups` on Python floats: the same IEEE operations (``+ - * /`` and
+#: ``sqrt`` are correctly rounded in both), for less than numpy's cost per call.
+_SCALAR_POINTS = 32
+
+
+def _fixed_point_scalar(
+    r2: NDArray[np.float64], z0: NDArray[np.float64], groups: _Groups
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The fixed-point iteration of :func:`_ecef_to_lla_groups`, point by point."""
+    n = z0.shape[-1]
+    rows = z0.size // n if n else 0
+    r2_f, z0_f = r2.reshape(-1).tolist(), z0.reshape(-1).tolist()
+    z_f, v_f = list(z0_f), [WGS84_A_M] * len(z0_f)
+    live = [[j * n + i for j in range(rows) for i in range(a, b)] for a, b in groups]
+    sqrt, a_m, e2 = math.sqrt, WGS84_A_M, WGS84_E2
+    for _ in range(40):
+        still = []
+        for members in live:
+            converged = True
+            for k in members:
+                z = z_f[k]
+                sin_p = z / sqrt(r2_f[k] + z * z)
+                v = a_m / sqrt(1.0 - e2 * (sin_p * sin_p))
+                z_next = z0_f[k] + v * e2 * sin_p
+                converged = converged and abs(z_next - z) < 1e-6
+                z_f[k], v_f[k] = z_next, v
+            if not converged:
+                still.append(members)
+        live = still
+        if not live:
+            break
+    return np.array(z_f).reshape(z0.shape), np.array(v_f).reshape(z0.shape)
 
 
 @dataclass(frozen=True)
