@@ -49,11 +49,11 @@ print(time.perf_counter() - t0, os.waitstatus_to_exitcode(status), usage.ru_maxr
 """
 
 
-# ``hapsplan run`` with the figures drawn by worker processes whatever the CPU count (the
-# default draws them in the run's own process below report.workers.MIN_CPUS CPUs).
+# ``hapsplan run`` with the figures drawn by two worker processes whatever the CPU count
+# (by default one below report.workers.MANY_CPUS CPUs, and none below MIN_CPUS).
 _WITH_WORKERS = (
-    "import sys, hapsplan.report.workers as w; w.MIN_CPUS = 2; from hapsplan.cli import main; "
-    "raise SystemExit(main(sys.argv[1:]))"
+    "import sys, hapsplan.report.workers as w; w.default_figure_workers = lambda: 2; "
+    "from hapsplan.cli import main; raise SystemExit(main(sys.argv[1:]))"
 )
 
 

@@ -513,3 +513,28 @@ def test_multi_epoch_run_reports_each_epoch_and_plots_them(tmp_path, aggregate):
         for stem in ("fig_crlb_over_time", "fig_crlb_by_count_final"):
             assert (tmp_path / "run" / f"{stem}.png").stat().st_size > 0
             assert (tmp_path / "run" / f"{stem}.pdf").stat().st_size > 0
+
+
+@pytest.mark.parametrize("figure_processes", [0, 1])
+def test_the_answer_comes_before_any_figure_report_or_plan_file(
+    tmp_path, monkeypatch, figure_processes
+):
+    """``on_summary`` (the command line's result line) is called once summary.json is
+    written and before any figure, page or plan file exists, with or without a worker (which
+    has drawn the receivers map by then, into memory)."""
+    from hapsplan.report.workers import FigureWorkers
+
+    # the worker draws the figures even if this short run ends before its start-up does
+    monkeypatch.setattr(FigureWorkers, "ready", lambda self, timeout=0.0: self._warm.wait(120))
+    config = small_config(output={"figures": True, "report": True})
+    run_dir = tmp_path / "run"
+    seen = []
+
+    def on_summary(summary: dict) -> None:
+        seen.append(sorted(p.name for p in run_dir.iterdir() if not p.name.startswith(".")))
+        assert comparable(read_summary(run_dir)) == comparable(json.loads(json.dumps(summary)))
+
+    run_experiment(config, run_dir, on_summary=on_summary, figure_processes=figure_processes)
+    assert seen == [[CHECKPOINT, rundir.CONFIG, HISTORY, SUMMARY]]
+    after = {p.name for p in run_dir.iterdir()}
+    assert {"fig_receivers_map.png", "report.html", "view3d.html", "plan.kml"} <= after

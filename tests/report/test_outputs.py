@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import os
 import stat
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hapsplan import report
-from hapsplan.config import RunConfig
+from hapsplan.config import RunConfig, to_commented_toml
 from hapsplan.runner import run_experiment
 
 
@@ -47,6 +48,7 @@ def test_figures_drawn_by_worker_processes_from_the_run_folder(run, tmp_path):
     for name in ("config.toml", "history.csv", "summary.json"):
         (tmp_path / name).write_bytes((run.dir / name).read_bytes())
     with FigureWorkers(tmp_path, 2) as workers:
+        assert workers.ready(timeout=120)
         written = report.write_all(
             tmp_path,
             scenario=run.scenario,
@@ -61,6 +63,85 @@ def test_figures_drawn_by_worker_processes_from_the_run_folder(run, tmp_path):
             assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (tmp_path / "report.html").read_text(encoding="utf-8")
     assert page.count("data:image/png;base64,") == len(report.FIGURES)
+
+
+def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(run, tmp_path):
+    """The receivers map needs no result: the worker draws it while the optimisation would
+    run, into memory; its files appear only with the figures, and are those the run's
+    process would draw from the same scenario (PNG and PDF, one layout for both)."""
+    from hapsplan.report import workers as figure_workers
+    from hapsplan.scenario import Scenario
+
+    output = run.scenario_config.output.model_copy(update={"formats": ["png", "pdf"]})
+    config = run.scenario_config.model_copy(update={"output": output})
+    (tmp_path / "config.toml").write_text(to_commented_toml(config), encoding="utf-8")
+    with figure_workers.FigureWorkers(tmp_path, 1) as workers:
+        assert workers.early_formats == ("png", "pdf")
+        early = workers._early["fig_receivers_map"].result(timeout=120)
+        assert sorted(early) == ["pdf", "png"]
+        # the workers run at the lowest priority, below the optimisation's
+        assert workers._pool.submit(os.nice, 0).result(timeout=120) == min(19, os.nice(0) + 19)
+        assert not list(tmp_path.glob("fig_*")), "an early figure was written before it was asked"
+        for name in ("history.csv", "summary.json"):
+            (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+        futures = workers.render(["fig_receivers_map", "fig_crlb_by_count_final"], ("png",), True)
+        paths, png = futures["fig_receivers_map"].result(timeout=120)
+        assert [Path(p).name for p in paths] == ["fig_receivers_map.png"]
+        assert futures["fig_crlb_by_count_final"].result(timeout=120)[0]
+        assert not (tmp_path / "fig_receivers_map.pdf").exists()  # only the formats asked for
+    # formats that config.toml does not name are drawn on request
+    (tmp_path / "config.toml").write_text(to_commented_toml(run.scenario_config), encoding="utf-8")
+    with figure_workers.FigureWorkers(tmp_path, 1) as workers:
+        assert sorted(workers._early["fig_receivers_map"].result(timeout=120)) == ["png"]
+        futures = workers.render(["fig_receivers_map"], ("png", "pdf"), True)
+        paths, _ = futures["fig_receivers_map"].result(timeout=120)
+        assert [Path(p).name for p in paths] == ["fig_receivers_map.png", "fig_receivers_map.pdf"]
+        assert (tmp_path / "fig_receivers_map.pdf").read_bytes()[:5] == b"%PDF-"
+    scenario = Scenario.from_config(config)
+    roi = scenario.provenance.get("roi_lla") or report._roi_of(config)
+    fig = report.build_figure("fig_receivers_map", scenario, {}, None, roi_lla=roi)
+    _, here = report.write_figure(fig, tmp_path / "here", ("png",))
+    assert png == here == (tmp_path / "fig_receivers_map.png").read_bytes()
+    assert early["pdf"][:5] == b"%PDF-"
+
+
+def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draws_them(
+    run, tmp_path
+):
+    """Workers still starting up when the optimisation ends (no idle CPU for them) are
+    ended at once, and the figures are drawn in the run's process: the same files."""
+    from hapsplan.report.workers import FigureWorkers
+
+    for name in ("config.toml", "history.csv", "summary.json"):
+        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    workers = FigureWorkers(tmp_path, 1)
+    try:
+        assert not workers.ready()  # its imports alone take longer than this
+        processes = list(workers._pool._processes.values())
+        written = report.write_all(
+            tmp_path,
+            scenario=run.scenario,
+            summary=run.summary,
+            config=run.scenario_config,
+            workers=workers,
+        )
+    finally:
+        workers.close()
+    assert [p.name for p in written] == [p.name for p in run.written]
+    for path in written:  # drawn from the synthetic scenario, as in the run's own folder
+        if path.suffix == ".png":
+            assert path.read_bytes() == (run.dir / path.name).read_bytes()
+    assert processes and not any(p.is_alive() for p in processes)
+
+
+def test_default_figure_workers_by_cpu_count(monkeypatch):
+    from hapsplan.report import workers as figure_workers
+
+    found = {}
+    for cpus in (1, 2, 3, 4, 8):
+        monkeypatch.setattr(figure_workers.os, "sched_getaffinity", lambda _, n=cpus: set(range(n)))
+        found[cpus] = figure_workers.default_figure_workers()
+    assert found == {1: 0, 2: 1, 3: 1, 4: 4, 8: 4}
 
 
 def test_history_roundtrip(run):

@@ -322,7 +322,8 @@ def write_all(
     workers : FigureWorkers, optional
         Worker processes for this run folder (:func:`hapsplan.report.workers.
         start_figure_workers`): each figure is drawn by one of them from the folder's
-        files while this process writes the 3D view; default: every figure drawn here.
+        files while this process writes the 3D view, provided one of them is ready (else
+        they are stopped); default: every figure drawn here.
 
     Returns
     -------
@@ -342,6 +343,11 @@ def write_all(
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
     formats = ("png",) if config is None else tuple(config.output.formats)
+    if workers is not None and not workers.ready():
+        # no worker has its imports yet (a busy machine left it no idle CPU while the
+        # optimisation ran): waiting for it would be slower than drawing here
+        workers.close(terminate=True)
+        workers = None
     if workers is not None:
         # the workers read the run folder: summary.json and history.csv are written by now
         stems = figure_stems(summary, history, simulation)

@@ -7,14 +7,24 @@ a time from what the run folder holds (``config.toml``, ``summary.json``, ``hist
 
 The workers are started with the ``forkserver`` context (``spawn`` where there is none),
 never by forking the running process (its Embree scene and threads do not survive a
-fork). They can be started before the optimisation ends (:func:`start_figure_workers`
-right after ``config.toml`` is written): their start-up (matplotlib's imports, the font
-lookups of a first figure, the scenario rebuilt from ``config.toml``) then overlaps the
-optimisation instead of following it.
+fork). They are started before the optimisation (:func:`start_figure_workers` right after
+``config.toml`` is written) at the lowest CPU priority (nice 19), so that their start-up
+(matplotlib's imports, the font lookups of a first figure, the scenario rebuilt from
+``config.toml``) runs on what the optimisation leaves idle and never slows it. The one
+figure that does not depend on the result, the receivers map, is drawn then too
+(:data:`EARLY_FIGURES`); its files are written only when the run asks for its figures,
+after ``summary.json``.
+
+When the optimisation ends before the workers are ready (a busy machine leaves them no
+idle CPU), :meth:`FigureWorkers.ready` says so and the run draws its figures itself, as it
+does without workers. With two or three CPUs one worker draws every figure, so that the
+process that ran the optimisation writes the 3D view, the report and the plan files
+meanwhile and never imports matplotlib (``benchmarks/bench_full_run.py`` measures both).
 """
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 import signal
@@ -23,9 +33,15 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MIN_CPUS", "FigureWorkers", "start_figure_workers", "default_figure_workers"]
+__all__ = [
+    "EARLY_FIGURES",
+    "MIN_CPUS",
+    "FigureWorkers",
+    "start_figure_workers",
+    "default_figure_workers",
+]
 
-#: Modules the fork server imports before it forks the workers.
+#: Modules a worker imports first, at its low priority.
 _PRELOAD = [
     "hapsplan.report",
     "hapsplan.scenario",
@@ -34,19 +50,30 @@ _PRELOAD = [
 ]
 
 #: Fewest CPUs for which the figures are drawn in worker processes by default.
-MIN_CPUS = 4
+MIN_CPUS = 2
+
+#: Fewest CPUs for which one worker per CPU (at most 4) is started rather than one.
+MANY_CPUS = 4
+
+#: CPU priority of the workers (``os.nice`` increment): the lowest.
+WORKER_NICE = 19
+
+#: Figures drawn from the scenario alone, so that a worker can draw them while the
+#: optimisation runs.
+EARLY_FIGURES = ("fig_receivers_map",)
 
 #: Per worker process: the run folder and its scenario, rebuilt on first need.
 _STATE: dict[str, Any] = {}
 
 
 def default_figure_workers() -> int:
-    """Worker processes for a run's figures: the CPUs this process may use, at most 4.
+    """Worker processes for a run's figures: one per CPU this process may use, at most 4.
 
-    0 (draw in this process) with fewer than :data:`MIN_CPUS` CPUs, where the workers'
-    start-up would compete with the optimisation for the only other core (measured slower
-    on 2 busy cores, ``benchmarks/bench_full_run.py``), and where processes cannot be
-    started: inside a daemonic process (a worker of a process pool, for example a sweep's).
+    One with fewer than :data:`MANY_CPUS` CPUs: its start-up and the early figure run on
+    the core the optimisation leaves idle, while a second worker's start-up would compete
+    with the optimisation. 0 (draw in this process) with fewer than :data:`MIN_CPUS` CPUs,
+    and where processes cannot be started: inside a daemonic process (a worker of a
+    process pool, for example a sweep's).
     """
     if multiprocessing.current_process().daemon:
         return 0
@@ -54,17 +81,25 @@ def default_figure_workers() -> int:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cpus = os.cpu_count() or 1
-    return min(cpus, 4) if cpus >= MIN_CPUS else 0
+    if cpus < MIN_CPUS:
+        return 0
+    return 1 if cpus < MANY_CPUS else min(cpus, 4)
 
 
-def _warm_up(run_dir: str) -> None:
-    """Worker start-up: imports, fonts resolved once (a small figure drawn and rendered),
-    then the scenario rebuilt from the run's ``config.toml``.
+def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
+    """Worker start-up: priority lowered by ``nice``, imports and fonts resolved once (a
+    small figure drawn and rendered), after which the event ``warm`` is set (the worker now
+    draws faster than the run's process could, which would start with these imports); then
+    the scenario rebuilt from the run's ``config.toml`` with its satellite-only bound.
 
     Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
     reports the interruption in one line, as it does without workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if nice:
+        os.nice(nice)
+    for module in _PRELOAD:
+        importlib.import_module(module)
     from hapsplan.report.style import figure_style, new_figure, render_figure
 
     with figure_style():
@@ -74,8 +109,9 @@ def _warm_up(run_dir: str) -> None:
         ax.set_xlabel(r"$\sigma$ [m]")
         ax.legend()
         render_figure(fig, "png")
+    warm.set()
     _STATE["run_dir"] = run_dir
-    _scenario()
+    _ = _scenario().satellite_only_crlb_m  # the maps' first need, computed once here
 
 
 def _scenario():
@@ -90,26 +126,66 @@ def _scenario():
     return _STATE["scenario"]
 
 
-def _render(stem: str, formats: Sequence[str], write: bool) -> tuple[list[str], bytes]:
-    """Draw one figure from the run folder; write it in ``formats`` when ``write``."""
+def _figure(stem: str):
+    """One figure of the run in this worker's folder (:func:`hapsplan.report.build_figure`)."""
     from hapsplan import report, rundir
-    from hapsplan.report.style import render_figure, write_figure
 
     run_dir = Path(_STATE["run_dir"])
+    scenario = None if stem in report.SCENARIO_FREE_FIGURES else _scenario()
+    roi = None
+    if scenario is not None:
+        roi = scenario.provenance.get("roi_lla") or report._roi_of(_STATE.get("config"))
+    if stem in EARLY_FIGURES:  # drawn from the scenario alone
+        return report.build_figure(stem, scenario, {}, None, roi_lla=roi)
     summary = rundir.read_summary(run_dir / rundir.SUMMARY)
     history_path = run_dir / rundir.HISTORY
     history = rundir.read_history(history_path) if history_path.exists() else None
     simulate_path = run_dir / rundir.SIMULATE
     simulation = rundir.read_summary(simulate_path) if simulate_path.is_file() else None
-    scenario = None if stem in report.SCENARIO_FREE_FIGURES else _scenario()
-    roi = None
-    if scenario is not None:
-        roi = scenario.provenance.get("roi_lla") or report._roi_of(_STATE.get("config"))
-    fig = report.build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation)
+    return report.build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation)
+
+
+def _render_early(stem: str, formats: Sequence[str]) -> dict[str, bytes]:
+    """Draw a figure of :data:`EARLY_FIGURES` into memory, as PNG and each of ``formats``;
+    nothing is written."""
+    from hapsplan.report.style import laid_out, render_figure
+
+    fig = _figure(stem)
+    with laid_out(fig):
+        out = {"png": render_figure(fig, "png")}
+        for fmt in formats:
+            out.setdefault(fmt, render_figure(fig, fmt))
+    return out
+
+
+def _render(stem: str, formats: Sequence[str], write: bool) -> tuple[list[str], bytes]:
+    """Draw one figure from the run folder; write it in ``formats`` when ``write``."""
+    from hapsplan.report.style import render_figure, write_figure
+
+    fig = _figure(stem)
     if write:
-        paths, png = write_figure(fig, run_dir / stem, formats)
+        paths, png = write_figure(fig, Path(_STATE["run_dir"]) / stem, formats)
         return [str(p) for p in paths], png
     return [], render_figure(fig, "png")
+
+
+def _write_early(
+    early: Future, stem: Path, formats: tuple[str, ...], write: bool, done: Future
+) -> None:
+    """Write the early figure's bytes as ``stem.<format>`` (when ``write``), atomically, and
+    give ``done`` the ``(paths, png_bytes)`` (a done-callback of ``early``: never raises)."""
+    from hapsplan.rundir import atomic_write_bytes
+
+    try:
+        rendered = early.result()
+        paths = []
+        for fmt in formats if write else ():
+            path = stem.with_name(f"{stem.name}.{fmt}")
+            atomic_write_bytes(path, rendered[fmt])
+            paths.append(str(path))
+        done.set_result((paths, rendered["png"]))
+    except BaseException as exc:  # noqa: BLE001 - handed to the caller waiting on done
+        done.set_exception(exc)
 
 
 class FigureWorkers:
@@ -124,28 +200,74 @@ class FigureWorkers:
     """
 
     def __init__(self, run_dir: Path, n_workers: int) -> None:
+        from hapsplan.config import load_config
+        from hapsplan.rundir import CONFIG
+
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if context.get_start_method() == "forkserver":
-            # imported once in the fork server, shared by the workers it forks (a no-op when
-            # the fork server already runs)
-            context.set_forkserver_preload(_PRELOAD)
+            # nothing imported in the fork server, which would run at the run's priority:
+            # each worker imports _PRELOAD itself, at its own (a no-op when it runs already)
+            context.set_forkserver_preload([])
         self.run_dir = Path(run_dir)
         self.n_workers = int(n_workers)
+        #: the formats the early figures are drawn in: PNG and ``[output] formats``
+        formats = load_config(self.run_dir / CONFIG).output.formats
+        self.early_formats = tuple(dict.fromkeys(("png", *formats)))
+        self._warm = context.Event()
         self._pool = ProcessPoolExecutor(
-            self.n_workers, mp_context=context, initializer=_warm_up, initargs=(str(run_dir),)
+            self.n_workers,
+            mp_context=context,
+            initializer=_warm_up,
+            initargs=(str(run_dir), WORKER_NICE, self._warm),
         )
-        # start every worker now (an executor starts them lazily, one per submitted task)
-        self._ready = [self._pool.submit(os.getpid) for _ in range(self.n_workers)]
+        # start every worker now (an executor starts them lazily, one per submitted task);
+        # the figures that need no result are drawn by the first worker to be ready
+        self._early = {
+            stem: self._pool.submit(_render_early, stem, self.early_formats)
+            for stem in EARLY_FIGURES
+        }
+        self._started = [self._pool.submit(os.getpid) for _ in range(self.n_workers - 1)]
+
+    def ready(self, timeout: float | None = 0.0) -> bool:
+        """Whether a worker has its imports and fonts (waits up to ``timeout`` seconds for
+        one; ``None``: until one has)."""
+        return self._warm.wait(timeout)
 
     def render(
         self, stems: Sequence[str], formats: Sequence[str], write: bool
     ) -> dict[str, Future]:
-        """Submit one task per figure; each future gives ``(paths, png_bytes)``."""
-        return {stem: self._pool.submit(_render, stem, tuple(formats), write) for stem in stems}
+        """Submit one task per figure; each future gives ``(paths, png_bytes)``.
 
-    def close(self) -> None:
-        """Stop the workers (waits for running tasks, cancels the rest)."""
+        A figure of :data:`EARLY_FIGURES` drawn in :attr:`early_formats` is written by this
+        process from the worker's bytes (when ``write``) once they are there; the others
+        are drawn now, from the run folder's files.
+        """
+        formats = tuple(formats)
+        futures: dict[str, Future] = {}
+        for stem in stems:
+            early = self._early.get(stem)
+            if early is None or not set(formats) <= set(self.early_formats):
+                futures[stem] = self._pool.submit(_render, stem, formats, write)
+                continue
+            futures[stem] = done = Future()
+            early.add_done_callback(
+                lambda f, stem=stem, done=done: _write_early(
+                    f, self.run_dir / stem, formats, write, done
+                )
+            )
+        return futures
+
+    def close(self, *, terminate: bool = False) -> None:
+        """Stop the workers: wait for running tasks and cancel the rest, or, with
+        ``terminate``, end the worker processes at once (their results are not needed)."""
+        if terminate:
+            stop = getattr(self._pool, "terminate_workers", None)  # Python >= 3.14
+            if stop is not None:
+                stop()
+            else:
+                for process in list((getattr(self._pool, "_processes", None) or {}).values()):
+                    process.terminate()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self) -> FigureWorkers:
