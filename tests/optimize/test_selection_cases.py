@@ -99,6 +99,41 @@ def test_population_crowding_orders_ties_with_the_generator_it_is_given():
     assert len(seen) > 1
 
 
+@pytest.mark.parametrize(
+    ("switch", "d_dec", "d_obj"),
+    [
+        ({}, [4 / 3, 0.275 / 0.3, 0.475 / 0.3], [0.5, 1.0, 0.5]),
+        ({"annd_aggregation": "sum"}, [8 / 7, 9 / 7, 13 / 7], [0.5, 1.0, 0.5]),
+        ({"d_dec_rule": "nearest"}, [1 / 3, 1 / 3, 0.175 / 0.3], [0.5, 1.0, 0.5]),
+        ({"cd_aggregation": "sum"}, [4 / 3, 0.275 / 0.3, 0.475 / 0.3], [1.0, 2.0, 1.0]),
+    ],
+)
+def test_population_crowding_follows_the_crowding_switches(switch, d_dec, d_obj):
+    """One front (ranks given): A = {0}, B = {0.1, 0.5}, C = {0.3, 0.35, 0.35} on a line
+    (box-normalised), f1 = 3, 2, 1 with N = 1, 2, 3.
+
+    ANND, mean: D(A, B) = 0.1, D(A, C) = 0.3, D(B, C) = ANND(B -> C) = (0.2 + 0.15) / 2 =
+    0.175, D_max = 0.3; two nearest: A (0.1 + 0.3) / 0.3, B (0.1 + 0.175) / 0.3, C (0.175 +
+    0.3) / 0.3; nearest: 0.1 / 0.3, 0.1 / 0.3, 0.175 / 0.3. ANND, sum: D(B, C) = 0.35 = D_max:
+    (0.1 + 0.3), (0.1 + 0.35), (0.3 + 0.35) over 0.35. Objective crowding: f1 gives 0, 1, 1
+    and N gives 1, 1, 0: mean 0.5, 1, 0.5; sum twice that.
+    """
+    pos = np.zeros((3, 3, 3))
+    pos[0, :1, 0] = [0.0]
+    pos[1, :2, 0] = [0.1, 0.5]
+    pos[2, :3, 0] = [0.3, 0.35, 0.35]
+    got_dec, got_obj, _ = population_crowding(
+        np.ones(3, dtype=np.int64),
+        pos,
+        np.array([1, 2, 3]),
+        np.array([3.0, 2.0, 1.0]),
+        OptimizerSettings(**switch),
+        np.random.default_rng(0),
+    )
+    np.testing.assert_allclose(got_dec, d_dec, rtol=1e-12)
+    np.testing.assert_allclose(got_obj, d_obj, rtol=1e-12)
+
+
 def test_crossover_assignment_default_thresholds_are_one_half():
     ranks = np.array([1, 1, 1, 1])
     d_dec = np.array([0.6, 0.5, 0.6, 0.51])
