@@ -364,3 +364,55 @@ def test_population_crowding_bit_identical_to_front_by_front(variant):
         for a, b in zip(got, ref, strict=True):
             assert a.tobytes() == b.tobytes()
         assert rngs[0].random() == rngs[1].random()  # the same draws
+
+
+def _environmental_selection_reference(f1, counts, z, n_survive, settings, rng):
+    """The survivor selection as it was written: a loop over the fronts."""
+    from hapsplan.optimize import elite_index, fast_non_dominated_sort
+    from hapsplan.optimize.selection import _front_crowding, nan_to_inf
+
+    f = nan_to_inf(f1)
+    ranks = fast_non_dominated_sort(np.column_stack([f, counts.astype(float)]))
+    chosen, n_chosen, partial = [], 0, None
+    for rank in range(1, int(ranks.max()) + 1):
+        front = np.flatnonzero(ranks == rank)
+        if n_chosen + front.size <= n_survive:
+            chosen.append(front)
+            n_chosen += front.size
+            if n_chosen == n_survive:
+                break
+            continue
+        _, _, scd = _front_crowding(z[front], counts[front], f[front], settings, rng)
+        perm = rng.permutation(front.size)
+        partial = front[perm[np.argsort(-scd[perm], kind="stable")][: n_survive - n_chosen]]
+        chosen.append(partial)
+        break
+    selected = np.concatenate(chosen).astype(np.int64)
+    rescued = False
+    if settings.keep_elite and partial is not None and partial.size:
+        e, _ = elite_index(f, counts, settings.threshold_m)
+        if not ((counts[selected] == counts[e]) & (f[selected] == f[e])).any():
+            selected[-1], rescued = e, True
+    return selected, rescued
+
+
+def test_environmental_selection_matches_the_loop_over_fronts():
+    from hapsplan.optimize import OptimizerSettings, environmental_selection
+
+    settings = OptimizerSettings.preset("paper", population=20, generations=5)
+    gen = np.random.default_rng(8)
+    for trial in range(300):
+        q = int(gen.integers(1, 70))
+        n_survive = int(gen.integers(0, q + 3))  # also none, all and more than the pool
+        counts = gen.integers(1, 9, q)
+        f1 = np.round(gen.random(q) * 40.0, int(gen.integers(0, 2)))
+        f1[gen.random(q) < 0.1] = np.inf
+        if trial % 4 == 0:
+            f1[gen.random(q) < 0.1] = np.nan
+        z = gen.random((q, 8, 3))
+        seed = int(gen.integers(0, 2**31))
+        rngs = np.random.default_rng(seed), np.random.default_rng(seed)
+        got = environmental_selection(f1, counts, z, n_survive, settings, rngs[0])
+        ref = _environmental_selection_reference(f1, counts, z, n_survive, settings, rngs[1])
+        np.testing.assert_array_equal(got[0], ref[0])
+        assert got[1] == ref[1] and rngs[0].random() == rngs[1].random()

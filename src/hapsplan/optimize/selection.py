@@ -549,23 +549,21 @@ def _environmental_selection(
     c = np.asarray(counts, dtype=np.int64)
     z = np.asarray(positions_dist, dtype=float)
     ranks = fast_non_dominated_sort(np.column_stack([f, c.astype(float)]))
-    chosen: list[NDArray[np.int64]] = []
-    n_chosen = 0
+    # Whole fronts while they fit (front by front, by index within a front), then part of the
+    # next front by SCD, as a loop over the fronts would take them.
+    by_front = np.argsort(ranks, kind="stable")
+    ends = np.cumsum(np.bincount(ranks)[1:])  # fronts are numbered 1, 2, ... without gaps
+    whole = int(np.searchsorted(ends, n_survive, side="right"))  # fronts that fit entirely
+    n_chosen = int(ends[whole - 1]) if whole else 0
+    chosen = [by_front[:n_chosen]]
     partial: NDArray[np.int64] | None = None
-    for rank in range(1, int(ranks.max()) + 1):
-        front = np.flatnonzero(ranks == rank)
-        if n_chosen + front.size <= n_survive:
-            chosen.append(front)
-            n_chosen += front.size
-            if n_chosen == n_survive:
-                break
-            continue
+    if whole < len(ends) and (whole == 0 or n_chosen < n_survive):
+        front = by_front[n_chosen : int(ends[whole])]
         _, _, scd = _front_crowding(z[front], c[front], f[front], settings, rng)
         perm = rng.permutation(front.size)
         order = perm[np.argsort(-scd[perm], kind="stable")]
         partial = front[order[: n_survive - n_chosen]]
         chosen.append(partial)
-        break
     selected = np.concatenate(chosen).astype(np.int64)
     rescued = False
     if settings.keep_elite and partial is not None and partial.size:
