@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from hapsplan.optimize import ASDNSGA2, OptimizerSettings
+from hapsplan.optimize import ASDNSGA2, OptimizerSettings, OptimizerState
 from hapsplan.optimize.engine import _FreshPositions
 from hapsplan.region import HapsRegion
 
@@ -340,3 +340,51 @@ def test_records_number_the_generations_and_report_elite_rescues():
     assert res.settings == s
     off = OptimizerSettings.preset("paper", population=10, generations=30, keep_elite=False)
     assert not any(r.elite_rescued for r in ASDNSGA2(_objective, REGION, off, seed=0).run().history)
+
+
+def test_tied_members_are_selected_equally_often():
+    """Members 0-2 tie at (f1, N) = (1, 3) and sit symmetrically (their HAPS on the corners of
+    a small triangle, box-normalised), member 3 is (3, 1): one front. The tied members'
+    objective crowding depends on their random order (one gets 1, one 0.5, one 0, so SCD 1,
+    0.05 or 0), so over many generations each is chosen as a parent equally often; an order
+    fixed by index would favour member 0. No crossover or mutation: the offspring are
+    copies of the parents the tournaments chose."""
+    s = OptimizerSettings(
+        population=4, count_max=3, crossover_probability=0.0, mutation_probability=0.0
+    )
+    box = np.array(REGION.box_enu_m)
+    angles = 2.0 * np.pi * np.arange(3) / 3.0
+    z = np.zeros((4, 3, 3))
+    z[:3] = np.stack([0.5 + 0.01 * np.cos(angles), 0.5 + 0.01 * np.sin(angles), [0.2] * 3], 1)[
+        :, None, :
+    ]
+    z[3, 0] = [0.5, 0.5, 0.9]
+    pos = box[0] + z * (box[1] - box[0])
+    pos[3, 1:] = 0.0
+    counts = np.array([3, 3, 3, 1])
+    chosen = []
+
+    def objective(haps, active):
+        chosen.extend(int(np.argmin(np.abs(pos[:, 0] - h[0]).sum(axis=1))) for h in haps)
+        return np.where(active.sum(axis=1) == 3, 1.0, 3.0)
+
+    opt = ASDNSGA2(objective, REGION, s, seed=0)
+    for seed in range(150):
+        state = OptimizerState(
+            generation=0,
+            counts=counts,
+            positions=pos,
+            f1=np.array([1.0, 1.0, 1.0, 3.0]),
+            rng_state=np.random.default_rng(seed).bit_generator.state,
+            evaluations=4,
+            history=[],
+            seed=seed,
+            settings=s.to_dict(),
+        )
+        before = len(chosen)
+        opt.step(state)
+        assert len(chosen) == before + 4
+    chosen = np.array(chosen)
+    # member 3 (the largest SCD) wins every tournament it enters; the tied ones share the rest
+    tied = np.bincount(chosen[chosen < 3], minlength=3)
+    assert stats.chisquare(tied).pvalue > 1e-3, tied
