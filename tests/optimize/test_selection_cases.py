@@ -19,6 +19,7 @@ from hapsplan.optimize import (
     decision_crowding,
     duplicate_mask,
     elite_index,
+    environmental_selection,
     fast_non_dominated_sort,
     objective_crowding,
     population_crowding,
@@ -132,6 +133,27 @@ def test_population_crowding_follows_the_crowding_switches(switch, d_dec, d_obj)
     )
     np.testing.assert_allclose(got_dec, d_dec, rtol=1e-12)
     np.testing.assert_allclose(got_obj, d_obj, rtol=1e-12)
+
+
+def test_truncation_of_a_front_with_tied_members_picks_one_of_them_at_random():
+    """Members 0-2 tie at (f1, N) = (1, 3) and sit symmetrically (box-normalised corners of a
+    small triangle), member 3 is (3, 1); one front of four, two survive. Member 3 has the
+    largest SCD (2) and always survives; of the tied ones the one whose random place in the
+    objective sort gives it d_obj = 1 (SCD 1) survives, each with probability 1/3."""
+    angles = 2.0 * np.pi * np.arange(3) / 3.0
+    z = np.zeros((4, 3, 3))
+    z[:3] = np.stack([0.5 + 0.01 * np.cos(angles), 0.5 + 0.01 * np.sin(angles), [0.2] * 3], 1)[
+        :, None, :
+    ]
+    z[3, 0] = [0.5, 0.5, 0.9]
+    f1, counts = np.array([1.0, 1.0, 1.0, 3.0]), np.array([3, 3, 3, 1])
+    settings = OptimizerSettings(keep_elite=False)
+    kept = np.zeros(3)
+    for seed in range(300):
+        keep, _ = environmental_selection(f1, counts, z, 2, settings, np.random.default_rng(seed))
+        assert keep[0] == 3 and keep[1] < 3
+        kept[keep[1]] += 1
+    assert stats.chisquare(kept).pvalue > 1e-3, kept
 
 
 def test_crossover_assignment_default_thresholds_are_one_half():
