@@ -76,6 +76,8 @@ MODULES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 
 #: What mutmut's exit codes mean (mutmut.stats.status_by_exit_code), for the report.
 _KILLED = {"killed", "timeout", "caught by type check", "segfault"}
+#: The verdicts the report counts as alive, and the ones --retest runs again.
+_ALIVE = ("survived", "no tests", "suspicious")
 
 
 def _setup_cfg(files: tuple[str, ...], tests: tuple[str, ...]) -> str:
@@ -132,6 +134,35 @@ def _without_mutmut_table(pyproject: str) -> str:
     return "".join(out)
 
 
+def _exit_codes(scratch: Path) -> dict[str, int | None]:
+    """mutant name -> mutmut's exit code, read from its .meta files."""
+    out: dict[str, int | None] = {}
+    for meta in sorted((scratch / "mutants").rglob("*.py.meta")):
+        out.update(json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {}))
+    return out
+
+
+def _restore_kills(scratch: Path, earlier: dict[str, int | None]) -> None:
+    """Write the earlier kills back into mutmut's .meta files where a retest left them
+    unchecked (mutmut resets the verdicts it does not re-run), so that a later ``--reuse``
+    or ``--retest`` sees them as kills and a second retest runs only the survivors."""
+    from mutmut.stats import status_by_exit_code
+
+    for meta in sorted((scratch / "mutants").rglob("*.py.meta")):
+        data = json.loads(meta.read_text(encoding="utf-8"))
+        codes = data.get("exit_code_by_key", {})
+        restore = {
+            name: earlier[name]
+            for name, code in codes.items()
+            if code is None and status_by_exit_code[earlier.get(name)] in _KILLED
+        }
+        if restore:
+            codes.update(restore)
+            tmp = meta.with_name(meta.name + ".tmp")
+            tmp.write_text(json.dumps(data), encoding="utf-8")
+            tmp.replace(meta)
+
+
 def _results(scratch: Path) -> dict[str, tuple[str, str]]:
     """mutant name -> (status, source file), read from mutmut's .meta files."""
     from mutmut.stats import status_by_exit_code
@@ -172,12 +203,19 @@ def _diffs(scratch: Path, todo: dict[str, str]) -> dict[str, str]:
 
 
 def run_module(
-    module: str, workdir: Path, max_children: int, reuse: bool = False, retest: bool = False
+    module: str,
+    workdir: Path,
+    max_children: int,
+    reuse: bool = False,
+    retest: bool = False,
+    retest_tests: tuple[str, ...] = (),
 ) -> dict:
     """Run mutmut on one module; its counts, survivors and their diffs.
 
     With ``reuse`` the results of an earlier run in ``workdir`` are read again instead; with
-    ``retest`` the survivors of an earlier run are run again against the current tests.
+    ``retest`` the survivors of an earlier run are run again against the current tests, or
+    only against ``retest_tests`` when given (sound when every other selected test file is
+    unchanged since that run: the survivors have already passed those tests).
     """
     log = workdir / f"{module}.log"
     scratch = workdir / module
@@ -186,8 +224,15 @@ def run_module(
         # the current tests against the survivors of the earlier run (killed ones stay killed)
         ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache")
         shutil.copytree(ROOT / "tests", scratch / "tests", ignore=ignore, dirs_exist_ok=True)
+        if retest_tests:
+            # mutmut resets every verdict when the test selection changes; the earlier
+            # kills are put back below, and every survivor is named, so all are re-run
+            files, _ = MODULES[module]
+            (scratch / "setup.cfg").write_text(_setup_cfg(files, retest_tests), encoding="utf-8")
         earlier = _results(scratch)
-        alive = [n for n, (s, _) in earlier.items() if s not in _KILLED]
+        earlier_codes = _exit_codes(scratch)
+        # survivors only: mutants an interrupted run never reached stay unchecked
+        alive = [n for n, (s, _) in earlier.items() if s in _ALIVE]
         if alive:
             with log.open("a", encoding="utf-8") as fh:
                 returncode = subprocess.run(
@@ -199,6 +244,7 @@ def run_module(
                     env=dict(os.environ, PYTHONDONTWRITEBYTECODE="1"),
                     check=False,
                 ).returncode
+        _restore_kills(scratch, earlier_codes)
     elif not (reuse and (scratch / "mutants").is_dir()):
         scratch = _scratch_copy(module, workdir)
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
@@ -222,7 +268,7 @@ def run_module(
         counts[s] = counts.get(s, 0) + 1
     tested = sum(n for s, n in counts.items() if s not in ("skipped", "not checked"))
     killed = sum(n for s, n in counts.items() if s in _KILLED)
-    alive = sorted(n for n, (s, _) in status.items() if s in ("survived", "no tests", "suspicious"))
+    alive = sorted(n for n, (s, _) in status.items() if s in _ALIVE)
     diffs = _diffs(scratch, {n: status[n][1] for n in alive})
     return {
         "module": module,
@@ -300,6 +346,13 @@ def main(argv: list[str] | None = None) -> int:
         help="where the report goes (default: report.md in --workdir); runs of other modules "
         "at the same time keep their reports apart this way",
     )
+    parser.add_argument(
+        "--retest-tests",
+        default="",
+        help="with --retest: comma-separated test files to run the survivors against instead "
+        "of the module's whole selection (the new or changed ones; the survivors have passed "
+        "the others already)",
+    )
     parser.add_argument("--list", action="store_true", help="print the modules and exit")
     parser.add_argument(
         "--write-setup-cfg",
@@ -322,13 +375,28 @@ def main(argv: list[str] | None = None) -> int:
     if shutil.which("git") is None and not (ROOT / "src").is_dir():
         print("run this from a hapsplan checkout.")
         return 2
+    retest_tests = tuple(t.strip() for t in args.retest_tests.split(",") if t.strip())
+    missing = [t for t in retest_tests if not (ROOT / t).exists()]
+    if missing:
+        print(f"no such test file(s): {', '.join(missing)}.")
+        return 2
+    if retest_tests and not args.retest:
+        print("--retest-tests needs --retest.")
+        return 2
     workdir = args.workdir.resolve()
     workdir.mkdir(parents=True, exist_ok=True)
     report = (args.report if args.report is not None else workdir / "report.md").resolve()
     report.parent.mkdir(parents=True, exist_ok=True)
     results = []
     for module in modules:
-        r = run_module(module, workdir, args.max_children, reuse=args.reuse, retest=args.retest)
+        r = run_module(
+            module,
+            workdir,
+            args.max_children,
+            reuse=args.reuse,
+            retest=args.retest,
+            retest_tests=retest_tests,
+        )
         results.append(r)
         print(
             f"{module:<11} {r['tested']:5d} mutants, {r['killed']:5d} killed, "
