@@ -145,3 +145,29 @@ def test_sliced_sums_cover_many_blocks_and_empty_link_sets():
     assert _sum_last_axis(empty).tobytes() == np.zeros(5).tobytes()
     sums = fisher_sums(np.zeros((5, 0, 3)), np.zeros((5, 0)))
     assert sums.shape == (5, 10) and not sums.any()
+
+
+# Batch shapes: a (..., K) batch gives (...) sums on every path; tests/test_fast_paths.py checks
+# the bits of the sliced sum, here the shape it puts its flat rows back into.
+def test_sliced_sum_of_a_three_axis_batch_has_the_batch_shape_and_numpys_values():
+    from hapsplan.crlb import _sum_last_axis
+
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=(5, 300, 4))  # 1,500 rows of 4: the sliced path
+    np.testing.assert_array_equal(_sum_last_axis(a), a.sum(axis=-1))
+    assert _sum_last_axis(a).shape == (5, 300)
+
+
+def test_fisher_sums_of_candidates_by_receivers_by_links_has_their_shape():
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=(3, 200, 6, 3))
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    w = rng.uniform(0.01, 1.0, size=(3, 200, 6))
+    s = fisher_sums(u, w)
+    assert s.shape == (3, 200, 10)
+    # the first sums by hand: sum psi, sum psi u_x, sum psi u_x u_y
+    np.testing.assert_allclose(s[..., 0], w.sum(-1), rtol=1e-13)
+    np.testing.assert_allclose(s[..., 1], (w * u[..., 0]).sum(-1), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        s[..., 7], (w * u[..., 0] * u[..., 1]).sum(-1), rtol=1e-12, atol=1e-14
+    )
