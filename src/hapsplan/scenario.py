@@ -604,21 +604,25 @@ class Scenario:
         new_rows = list(first.values())
         if new_rows:
             new = np.array(new_rows)
-            row_of, rx_index = np.nonzero(visible[new])
-            if row_of.size:
+            fresh = np.zeros((len(new), n_rx), dtype=bool)
+            flat = np.flatnonzero(visible[new])  # the links to cast, row by row
+            if flat.size:
+                row_of, rx_index = np.divmod(flat, n_rx)
                 # the rays of City.los_pairs(rx, src) from src - rx (visibility.los_segments)
                 rx = np.take(self.receivers_enu_m, rx_index, axis=0)
-                fresh = np.zeros((len(new), n_rx), dtype=bool)
-                fresh[row_of, rx_index] = los_segments(
+                fresh.reshape(-1)[flat] = los_segments(
                     self.city.engine, rx, np.take(pos, new[row_of], axis=0) - rx
                 )
                 los[new] = fresh
             limit = max(1024, min(_MEMO_MAX, _LOS_CACHE_BYTES // max(n_rx, 1)))
-            fresh_bytes = los[new].tobytes()
+            fresh_bytes = fresh.tobytes()
             with lock:
                 cache.update(
-                    (keys[a], fresh_bytes[i * n_rx : (i + 1) * n_rx])
-                    for i, a in enumerate(new_rows)
+                    zip(
+                        [keys[a] for a in new_rows],
+                        [fresh_bytes[i : i + n_rx] for i in range(0, len(fresh_bytes), n_rx)],
+                        strict=True,
+                    )
                 )
                 while len(cache) > limit:
                     del cache[next(iter(cache))]  # oldest first
