@@ -599,3 +599,19 @@ def test_oracle_counts_touching_as_blocked_without_erosion_or_offset():
         [[-5.0, 5.0, 5.0]], [[-0.5e-3, 5.0, 5.0]], fps, base, heights, graze_tolerance_m=0.0
     )
     assert not near.item()
+
+
+def test_float32_rays_are_the_float64_rays_rounded_once():
+    # what Embree is given: float32, C-contiguous, writeable arrays holding the float64 rays
+    # of _segments rounded once; a source at the receiver and one inside the start offset
+    # get lengths <= 0 (not traced), the others their distance less the offset
+    rx = np.array([[0.0, 0.0, 1.5], [10.0, -3.0, 1.5], [1.0, 2.0, 1.5], [5.0, 5.0, 1.5]])
+    src = np.array([[0.0, 0.0, 1.5], [10.0, -3.0, 1.5005], [1.0, 2.0, 21_501.5], [5e6, 2e7, 3e6]])
+    o64, u64, l64 = vis._segments(rx, src, vis.RAY_START_OFFSET_M)
+    o32, u32, l32 = vis._segments_f32(rx, src, vis.RAY_START_OFFSET_M)
+    for a32, a64 in ((o32, o64), (u32, u64), (l32, l64)):
+        assert a32.dtype == np.float32 and a32.flags.c_contiguous and a32.flags.writeable
+        assert a32.shape == a64.shape
+        assert a32.tobytes() == a64.astype(np.float32).tobytes()
+    assert l32[0] < 0 and l32[1] < 0 and l32[2] > 0 and l32[3] > 0
+    assert l32[2] == np.float32(21_500.0 - vis.RAY_START_OFFSET_M)

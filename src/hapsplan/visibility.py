@@ -134,7 +134,7 @@ def split_over_threads(
         n_chunks = min(threads * _CHUNKS_PER_THREAD, n // _MIN_CHUNK_RAYS)
     n_chunks = min(max(threads, n_chunks), max(n, 1))
     if threads <= 1 or n_chunks <= 1 or _nested():
-        work(slice(0, n))
+        work(slice(0, n))  # pragma: no mutate (§2.3-12)
         return
     bounds = np.linspace(0, n, n_chunks + 1)
     queue = iter(range(n_chunks))  # next() on a range iterator is atomic under the GIL
@@ -145,7 +145,7 @@ def split_over_threads(
             for k in queue:
                 work(slice(int(bounds[k]), int(bounds[k + 1])))
         finally:
-            _IN_SPLIT.active = False
+            _IN_SPLIT.active = False  # pragma: no mutate (§2.3-12)
 
     pool = _pool(threads - 1)  # pragma: no mutate (§2.3-12)
     helpers = [pool.submit(drain) for _ in range(threads - 1)]  # pragma: no mutate (§2.3-12)
@@ -352,7 +352,7 @@ def los_pairs(
     src = _as_points(src_enu_m, "src_enu_m")
     if rx.shape != src.shape:
         raise ValueError(f"rx_enu_m {rx.shape} and src_enu_m {src.shape} must match")
-    return los_segments(engine, rx, src - rx, n_threads=n_threads)
+    return los_segments(engine, rx, src - rx, n_threads=n_threads)  # pragma: no mutate (§2.3-12)
 
 
 def los_segments(
@@ -601,7 +601,7 @@ def segment_blocked_by_prisms_exact(
             x_cross = a[:, 0] + (qy - a[:, 1]) * e[:, 0] * inv_ey
             crossing = straddle & (qx < x_cross)  # pragma: no mutate (§2.3-13)
             crossing &= tr_ok
-            parity = np.add.reduceat(crossing, first_edge, axis=1, dtype=np.int32) % 2
+            parity = np.add.reduceat(crossing, first_edge, axis=1) % 2  # int64 counts
             hit |= (parity == 1).any(axis=1)
             blocked[live[s]] = hit
     return blocked
