@@ -165,7 +165,7 @@ def enu_to_ecef(enu_m: ArrayLike, origin_lla_deg: ArrayLike) -> NDArray[np.float
     (..., 3) float
         ECEF positions [m].
     """
-    origin = np.asarray(origin_lla_deg, dtype=float)
+    origin = np.asarray(origin_lla_deg, dtype=float)  # pragma: no mutate (§2.3-1)
     rot = enu_rotation(origin[0], origin[1])
     return np.asarray(enu_m, dtype=float) @ rot + lla_to_ecef(origin)  # pragma: no mutate (§2.3-1)
 
