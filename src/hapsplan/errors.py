@@ -194,7 +194,7 @@ def _simpson_odd(y: np.ndarray, x: np.ndarray) -> float:
     ``h/3 (y0 + 4 y1 + y2)``. A zero-width interval contributes its terms as zero, as in
     SciPy [3]_.
     """
-    y = np.asarray(y, dtype=float)
+    y = np.asarray(y, dtype=float)  # pragma: no mutate (§2.3-1)
     x = np.asarray(x, dtype=float)
     n = y.shape[0]
     if y.ndim != 1 or n % 2 == 0 or x.shape != y.shape:
