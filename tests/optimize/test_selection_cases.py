@@ -150,10 +150,52 @@ def test_truncation_of_a_front_with_tied_members_picks_one_of_them_at_random():
     settings = OptimizerSettings(keep_elite=False)
     kept = np.zeros(3)
     for seed in range(300):
-        keep, _ = environmental_selection(f1, counts, z, 2, settings, np.random.default_rng(seed))
+        keep, rescued = environmental_selection(
+            f1, counts, z, 2, settings, np.random.default_rng(seed)
+        )
         assert keep[0] == 3 and keep[1] < 3
+        assert rescued is False  # the guard is off
         kept[keep[1]] += 1
     assert stats.chisquare(kept).pvalue > 1e-3, kept
+
+
+def test_the_elite_guard_replaces_the_last_survivor_and_only_when_needed():
+    """Front 1 is the staircase E (10, N2), B (9, N3), C (8, N4), D (7, N5); E's HAPS are
+    two of B's, so E is the least crowded-apart member and three survivors by SCD leave it
+    out. The guard keeps the other survivors and their order and puts the elite (E, the
+    fewest HAPS meeting tau) in place of the last, lowest-SCD one. When the elite survives
+    on its own (its HAPS far from the others), nothing is replaced or duplicated."""
+    f1 = np.array([10.0, 9.0, 8.0, 7.0])
+    counts = np.array([2, 3, 4, 5])
+    pos = np.zeros((4, 5, 3))
+    pos[0, :2] = [[0, 0, 0], [0.1, 0, 0]]
+    pos[1, :3] = [[0, 0, 0], [0.1, 0, 0], [0.05, 0.1, 0]]
+    pos[2, :4] = [[0.9, 0.9, 0.9], [0.8, 0.9, 0.9], [0.9, 0.8, 0.9], [0.9, 0.9, 0.8]]
+    pos[3, :5] = [
+        [0.2, 0.9, 0.1],
+        [0.3, 0.9, 0.1],
+        [0.2, 0.8, 0.1],
+        [0.2, 0.9, 0.2],
+        [0.25, 0.85, 0.15],
+    ]
+    assert elite_index(f1, counts, 20.0) == (0, True)
+    for seed in range(3):
+        off, rescued_off = environmental_selection(
+            f1, counts, pos, 3, OptimizerSettings(keep_elite=False), np.random.default_rng(seed)
+        )
+        on, rescued_on = environmental_selection(
+            f1, counts, pos, 3, OptimizerSettings(keep_elite=True), np.random.default_rng(seed)
+        )
+        assert 0 not in off and rescued_off is False
+        assert on.tolist() == [*off[:-1].tolist(), 0] and rescued_on is True
+    far = np.zeros((3, 4, 3))
+    far[0, :2] = [[0, 0, 1.0], [0, 0.1, 1.0]]
+    far[1, :3] = [[0.9, 0.9, 0], [0.8, 0.9, 0], [0.9, 0.8, 0]]
+    far[2, :4] = [[0.9, 0.9, 0], [0.8, 0.9, 0], [0.9, 0.8, 0], [0.85, 0.85, 0]]
+    keep, rescued = environmental_selection(
+        f1[:3], counts[:3], far, 2, OptimizerSettings(), np.random.default_rng(0)
+    )
+    assert 0 in keep and len(set(keep.tolist())) == 2 and rescued is False
 
 
 def test_crossover_assignment_default_thresholds_are_one_half():
