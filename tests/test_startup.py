@@ -38,3 +38,26 @@ def test_the_cli_reads_and_validates_a_config_file_without_numpy(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"imported at start-up: {out.stdout.strip()}"
+
+
+def test_a_run_imports_its_modules_once_with_the_collector_paused_then_frozen():
+    """``hapsplan run`` imports the run's modules with the garbage collector paused and freezes
+    them once per process, leaving the collector as the caller had it."""
+    code = (
+        "import gc, sys\n"
+        "import hapsplan.cli as cli\n"
+        "for enabled in (False, True):\n"
+        "    cli._import_run_modules.cache_clear()\n"
+        "    gc.unfreeze()\n"
+        "    (gc.enable if enabled else gc.disable)()\n"
+        "    runner = cli._import_run_modules()\n"
+        "    assert gc.isenabled() is enabled, enabled\n"
+        "    frozen = gc.get_freeze_count()\n"
+        "    assert frozen > 1000 and runner is sys.modules['hapsplan.runner'], frozen\n"
+        "    assert 'hapsplan.scenario' in sys.modules and 'hapsplan.optimize' in sys.modules\n"
+        "    gc.unfreeze()\n"
+        "    assert cli._import_run_modules() is runner and gc.get_freeze_count() == 0\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

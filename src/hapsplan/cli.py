@@ -11,6 +11,7 @@ status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import json
 import os
@@ -299,12 +300,14 @@ class _GenerationProgress:
             self._bar = None
 
 
+@functools.cache
 def _import_run_modules():
     """The modules of a run, imported with the cyclic garbage collector paused, then frozen.
 
     Their tens of thousands of objects live as long as the process; a full collection that
     walks them all (one comes during the scenario build) costs tens of milliseconds and
-    frees nothing. ``gc.freeze`` leaves them out of every later collection.
+    frees nothing. ``gc.freeze`` leaves them out of every later collection. Once per process
+    (a caller that runs ``main`` again keeps its later garbage collectable).
     """
     enabled = gc.isenabled()
     gc.disable()
