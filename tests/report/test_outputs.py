@@ -75,7 +75,9 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
     output = run.scenario_config.output.model_copy(update={"formats": ["png", "pdf"]})
     config = run.scenario_config.model_copy(update={"output": output})
     (tmp_path / "config.toml").write_text(to_commented_toml(config), encoding="utf-8")
+    nice = os.nice(0)
     with figure_workers.FigureWorkers(tmp_path, 1) as workers:
+        assert os.nice(0) == nice  # this process keeps its priority
         assert workers.early_formats == ("png", "pdf")
         early = workers._early["fig_receivers_map"].result(timeout=120)
         assert sorted(early) == ["pdf", "png"]

@@ -5,10 +5,10 @@ A run's figures are independent of each other, and drawing one is single-threade
 a time from what the run folder holds (``config.toml``, ``summary.json``, ``history.csv``,
 ``simulate.json``), writes its files atomically and returns the PNG for the report.
 
-The workers are started with the ``forkserver`` context (``spawn`` where there is none),
-never by forking the running process (its Embree scene and threads do not survive a
-fork). They are started before the optimisation (:func:`start_figure_workers` right after
-``config.toml`` is written) at the lowest CPU priority (nice 19), so that their start-up
+The workers are started with the ``spawn`` context, never by forking the running process
+(its Embree scene and threads do not survive a fork). They are started before the
+optimisation (:func:`start_figure_workers` right after ``config.toml`` is written) at the
+lowest CPU priority (nice 19), so that their start-up
 (matplotlib's imports, the font lookups of a first figure, the scenario rebuilt from
 ``config.toml``) runs on what the optimisation leaves idle and never slows it. The one
 figure that does not depend on the result, the receivers map, is drawn then too
@@ -28,6 +28,8 @@ import importlib
 import multiprocessing
 import os
 import signal
+import sys
+import threading
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
@@ -87,17 +89,18 @@ def default_figure_workers() -> int:
 
 
 def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
-    """Worker start-up: priority lowered by ``nice``, imports and fonts resolved once (a
-    small figure drawn and rendered), after which the event ``warm`` is set (the worker now
-    draws faster than the run's process could, which would start with these imports); then
-    the scenario rebuilt from the run's ``config.toml`` with its satellite-only bound.
+    """Worker start-up: nice value raised to ``nice`` (if lower), imports and fonts resolved
+    once (a small figure drawn and rendered), after which the event ``warm`` is set (the
+    worker now draws faster than the run's process could, which would start with these
+    imports); then the scenario rebuilt from the run's ``config.toml`` with its
+    satellite-only bound.
 
     Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
     reports the interruption in one line, as it does without workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(nice)
+    if os.nice(0) < nice:  # on Linux the worker was started at that priority already
+        os.nice(nice - os.nice(0))
     for module in _PRELOAD:
         importlib.import_module(module)
     from hapsplan.report.style import figure_style, new_figure, render_figure
@@ -203,25 +206,37 @@ class FigureWorkers:
         from hapsplan.config import load_config
         from hapsplan.rundir import CONFIG
 
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        if context.get_start_method() == "forkserver":
-            # nothing imported in the fork server, which would run at the run's priority:
-            # each worker imports _PRELOAD itself, at its own (a no-op when it runs already)
-            context.set_forkserver_preload([])
+        # spawn: a fresh interpreter per worker, started from a thread of its own whose
+        # priority is lowered first, so that the worker runs at that priority from its first
+        # instruction (its interpreter start and imports included) and no process is left
+        # behind at a lowered priority (a fork server would be, for every later user)
+        context = multiprocessing.get_context("spawn")
         self.run_dir = Path(run_dir)
         self.n_workers = int(n_workers)
         #: the formats the early figures are drawn in: PNG and ``[output] formats``
         formats = load_config(self.run_dir / CONFIG).output.formats
         self.early_formats = tuple(dict.fromkeys(("png", *formats)))
+        #: the workers' nice value: :data:`WORKER_NICE` above this process's, at most 19
+        self.nice = min(19, os.nice(0) + WORKER_NICE)
         self._warm = context.Event()
         self._pool = ProcessPoolExecutor(
             self.n_workers,
             mp_context=context,
             initializer=_warm_up,
-            initargs=(str(run_dir), WORKER_NICE, self._warm),
+            initargs=(str(run_dir), self.nice, self._warm),
         )
-        # start every worker now (an executor starts them lazily, one per submitted task);
+        self._early: dict[str, Future] = {}
+        self._started: list[Future] = []
+        starter = threading.Thread(target=self._start, name="hapsplan-figure-workers")
+        starter.start()
+        starter.join()
+
+    def _start(self) -> None:
+        # an executor starts a worker process in the thread that submits a task, one per
+        # task until all are running: so all of them are started here, at this thread's
+        # lowered priority (Linux: per thread; elsewhere each worker lowers its own)
+        if sys.platform.startswith("linux"):
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
         # the figures that need no result are drawn by the first worker to be ready
         self._early = {
             stem: self._pool.submit(_render_early, stem, self.early_formats)
