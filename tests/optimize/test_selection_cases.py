@@ -21,6 +21,7 @@ from hapsplan.optimize import (
     elite_index,
     environmental_selection,
     fast_non_dominated_sort,
+    ibts,
     objective_crowding,
     population_crowding,
 )
@@ -57,6 +58,39 @@ def test_objective_crowding_orders_ties_by_input_or_at_random():
         assert sorted(d[:3].tolist()) == [0.0, 1.0, 1.0] and d[3] == 0.0
         middle[np.flatnonzero(d[:3] == 0.0)] += 1
     assert stats.chisquare(middle).pvalue > 1e-3
+
+
+def _crowding_reference(v):
+    """Yue's crowding of one objective by a plain loop over Python's stable sort."""
+    m = len(v)
+    order = sorted(range(m), key=lambda i: v[i])
+    span = v[order[-1]] - v[order[0]]
+    out = [1.0] * m
+    if m > 1 and span > 0:
+        out[order[0]], out[order[-1]] = 1.0, 0.0
+        for k in range(1, m - 1):
+            out[order[k]] = (v[order[k + 1]] - v[order[k - 1]]) / span
+    return out
+
+
+def test_objective_crowding_without_a_generator_keeps_the_input_order_of_ties():
+    """A large front with many ties (100 members on four values): without a generator the
+    ties keep their input order, as a stable sort does."""
+    v = np.round(np.random.default_rng(3).random(100) * 3.0)
+    np.testing.assert_array_equal(objective_crowding(v[:, None]), _crowding_reference(v.tolist()))
+
+
+def test_tournaments_draw_uniform_distinct_pairs():
+    """Four members of strictly increasing rank: the lower rank wins, so with uniform distinct
+    pairs member k wins the (3 - k) of the 6 pairs it has with worse members: 1/2, 1/3, 1/6,
+    0 (one call, so the pairs of different tournaments are independent). A population of one
+    gives that member every slot."""
+    sel = ibts(np.array([1, 2, 3, 4]), np.zeros(4), 6_000, np.random.default_rng(4))
+    freq = np.bincount(sel, minlength=4)
+    assert freq[3] == 0
+    assert stats.chisquare(freq[:3], 6_000 * np.array([1 / 2, 1 / 3, 1 / 6])).pvalue > 1e-3
+    one = ibts(np.array([1]), np.array([0.5]), 5, np.random.default_rng(0))
+    assert one.dtype == np.int64 and one.tolist() == [0, 0, 0, 0, 0]
 
 
 def test_population_crowding_is_computed_front_by_front():
