@@ -11,13 +11,6 @@ References
        Prentice Hall, 1993, Sec. 3.
 .. [2] H. Zheng, M. Atia, H. Yanikomeroglu, "Optimized Deployment of HAPS Systems for GNSS
        Localization Enhancement in Urban Environments", arXiv:2602.07876v1, Table I.
-.. [3] P. Virtanen *et al.*, "SciPy 1.0: fundamental algorithms for scientific computing in
-       Python," *Nature Methods*, vol. 17, pp. 261-272, 2020 (``scipy.special.logsumexp``
-       and ``scipy.integrate.simpson`` of SciPy 1.17).
-.. [4] P. Blanchard, D. J. Higham, N. J. Higham, "Accurately computing the log-sum-exp and
-       softmax functions," *IMA J. Numer. Anal.*, vol. 41, no. 4, pp. 2311-2330, 2021.
-.. [5] K. V. Cartwright, "Simpson's rule cumulative integration with MS Excel and
-       irregularly-spaced data," *J. Math. Sci. Math. Educ.*, vol. 12, no. 2, pp. 1-9, 2017.
 """
 
 from __future__ import annotations
@@ -119,7 +112,9 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        return _logsumexp(log_c)
+        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
+
+        return logsumexp(log_c, axis=-1)
 
     def score(self, x_m: np.ndarray) -> np.ndarray:
         """Score ``d/dx log p(x)`` [1/m], from the component responsibilities."""
@@ -128,7 +123,9 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        resp = np.exp(log_c - _logsumexp(log_c, keepdims=True))
+        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
+
+        resp = np.exp(log_c - logsumexp(log_c, axis=-1, keepdims=True))
         return np.sum(resp * (-(x - means) / sigmas**2), axis=-1)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -146,77 +143,6 @@ class GaussianMixture:
 
 
 ErrorModel = Gaussian | GaussianMixture
-
-
-# The two numerical kernels below perform the same operations, in the same order, as SciPy
-# 1.17's ``scipy.special.logsumexp`` (real input, last axis, no weights) and
-# ``scipy.integrate.simpson`` (an odd number of samples at given abscissae) [3], so that they
-# give the same floats (``docs/theory.md`` §4). Importing either SciPy module loads most of
-# SciPy, several times the cost of building the whole scenario, for two short formulas.
-# ``tests/test_errors.py`` compares both with SciPy's functions with ``==``.
-def _logsumexp(a: np.ndarray, keepdims: bool = False) -> np.ndarray:
-    """``log(sum(exp(a), axis=-1))`` without overflow.
-
-    The largest term(s) ``a_max`` (``m`` of them) are taken out of the sum:
-    ``log(m) + a_max + log1p(sum(exp(a - a_max)) / m)`` over the other terms [3]_, [4]_;
-    where that is not finite (every term ``-inf``, an ``inf`` or a NaN) the direct
-    ``log(sum(exp(a)))`` is the answer, as in SciPy. No floating-point warning is raised.
-    """
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a_max = np.max(a, axis=-1, keepdims=True)
-        is_max = a == a_max
-        m = np.sum(is_max.astype(a.dtype), axis=-1, keepdims=True, dtype=a.dtype)
-        rest = np.exp(np.where(is_max, -np.inf, a) - a_max)
-        total = np.sum(rest, axis=-1, keepdims=True, dtype=rest.dtype)
-        total = np.where(total == 0, total, total / m)
-        # SciPy's sign bookkeeping for negative weights; without weights both are no-ops
-        sign = np.sign(total + 1) * np.sign(m)
-        total = np.where(total < -1, -total - 2, total)
-        out = np.log1p(total) + np.log(np.abs(m)) + a_max
-        out[sign < 0] = np.nan
-    finite = np.isfinite(out)
-    if not finite.all():
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out_inf = np.log(np.sum(np.exp(a), axis=-1, keepdims=True))
-        out = np.where(finite, out, out_inf)
-    if not keepdims:
-        out = np.squeeze(out, axis=-1)
-    return out[()] if out.ndim == 0 else out
-
-
-def _simpson_odd(y: np.ndarray, x: np.ndarray) -> float:
-    """Composite Simpson integral of samples ``y`` at abscissae ``x`` (1-D, odd length).
-
-    Each pair of intervals ``h0, h1`` contributes
-    ``(h0 + h1)/6 [(2 - h1/h0) y0 + (h0 + h1)^2/(h0 h1) y1 + (2 - h0/h1) y2]``, the
-    parabola through the three samples [5]_; on a uniform grid this is the textbook
-    ``h/3 (y0 + 4 y1 + y2)``. A zero-width interval contributes its terms as zero, as in
-    SciPy [3]_.
-    """
-    y = np.asarray(y, dtype=float)  # pragma: no mutate (§2.3-1)
-    x = np.asarray(x, dtype=float)
-    n = y.shape[0]
-    if y.ndim != 1 or n % 2 == 0 or x.shape != y.shape:
-        raise ValueError("_simpson_odd needs an odd number of samples and one x per sample")
-    h = np.diff(x)
-    h0 = h[0 : n - 2 : 2]
-    h1 = h[1 : n - 1 : 2]
-    hsum = h0 + h1
-    hprod = h0 * h1
-    h0divh1 = np.true_divide(h0, h1, out=np.zeros_like(h0), where=h1 != 0)
-    tmp = (
-        hsum
-        / 6.0
-        * (
-            y[0 : n - 2 : 2]
-            * (2.0 - np.true_divide(1.0, h0divh1, out=np.zeros_like(h0divh1), where=h0divh1 != 0))
-            + y[1 : n - 1 : 2]
-            * (hsum * np.true_divide(hsum, hprod, out=np.zeros_like(hsum), where=hprod != 0))
-            + y[2:n:2] * (2.0 - h0divh1)
-        )
-    )
-    return float(np.sum(tmp))
 
 
 def fisher_information(model: ErrorModel) -> float:
@@ -248,7 +174,9 @@ def fisher_information(model: ErrorModel) -> float:
     n = int(np.ceil((hi - lo) / np.min(sigmas) * QUADRATURE_NODES_PER_SIGMA)) | 1  # odd
     x = np.linspace(lo, hi, max(n, 2001))
     integrand = np.exp(model.log_pdf(x)) * model.score(x) ** 2
-    return _simpson_odd(integrand, x)
+    from scipy.integrate import simpson  # SciPy loads on first use, not at start-up
+
+    return float(simpson(integrand, x=x))
 
 
 @dataclass(frozen=True)
