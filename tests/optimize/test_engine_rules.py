@@ -8,6 +8,7 @@ that stops at initialisation; each refusal's sentence.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -197,13 +198,27 @@ def test_heuristic_thresholds_gate_sbx_on_their_own_distances():
 
 
 def test_result_lowest_f1_per_count_is_the_minimum_of_each_count():
+    """The result's and the last record's lowest f1 per count and the record's histogram,
+    against a plain loop over the final population; evaluations add N_pop per generation."""
     s = OptimizerSettings(population=24, generations=2)
     res = ASDNSGA2(_objective, REGION, s, seed=11).run()
     counts, f1 = res.state.counts, res.state.f1
-    expected = {}
+    expected, number = {}, {}
     for c, f in zip(counts.tolist(), f1.tolist(), strict=True):
         expected[c] = min(expected.get(c, np.inf), f)
+        number[c] = number.get(c, 0) + 1
     assert res.lowest_f1_by_count == dict(sorted(expected.items()))
+    assert res.history[-1].lowest_f1_by_count == dict(sorted(expected.items()))
+    assert res.history[-1].count_histogram == dict(sorted(number.items()))
+    assert [r.evaluations for r in res.history] == [24, 48, 72]
+
+
+def test_engine_defaults_are_the_paper_preset_and_seed_zero():
+    opt = ASDNSGA2(_objective, REGION)
+    assert opt.settings == OptimizerSettings.preset("paper") and opt.seed == 0
+    # the same initial population as seed 0 (JSON text: the records hold NaN)
+    ours = json.dumps(opt.initialize().to_dict())
+    assert ours == json.dumps(ASDNSGA2(_objective, REGION, seed=0).initialize().to_dict())
 
 
 def test_projection_counts_the_haps_it_moves():
