@@ -136,6 +136,21 @@ def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draw
     assert processes and not any(p.is_alive() for p in processes)
 
 
+def test_workers_closed_before_any_figure_is_asked_for_are_ended_at_once(run, tmp_path):
+    """A run interrupted (or failed) before its figures does not wait for the workers'
+    start-up or early figure: they are ended, not joined."""
+    import signal
+
+    from hapsplan.report.workers import FigureWorkers
+
+    (tmp_path / "config.toml").write_bytes((run.dir / "config.toml").read_bytes())
+    workers = FigureWorkers(tmp_path, 1)
+    processes = list(workers._pool._processes.values())
+    workers.close()
+    assert processes and [p.exitcode for p in processes] == [-signal.SIGTERM]
+    assert not list(tmp_path.glob("fig_*"))
+
+
 def test_default_figure_workers_by_cpu_count(monkeypatch):
     from hapsplan.report import workers as figure_workers
 

@@ -227,6 +227,7 @@ class FigureWorkers:
         )
         self._early: dict[str, Future] = {}
         self._started: list[Future] = []
+        self._rendered = False  # whether render() was called
         starter = threading.Thread(target=self._start, name="hapsplan-figure-workers")
         starter.start()
         starter.join()
@@ -258,6 +259,7 @@ class FigureWorkers:
         process from the worker's bytes (when ``write``) once they are there; the others
         are drawn now, from the run folder's files.
         """
+        self._rendered = True
         formats = tuple(formats)
         futures: dict[str, Future] = {}
         for stem in stems:
@@ -273,9 +275,15 @@ class FigureWorkers:
             )
         return futures
 
-    def close(self, *, terminate: bool = False) -> None:
+    def close(self, *, terminate: bool | None = None) -> None:
         """Stop the workers: wait for running tasks and cancel the rest, or, with
-        ``terminate``, end the worker processes at once (their results are not needed)."""
+        ``terminate``, end the worker processes at once (their results are not needed).
+
+        By default they are ended at once when no figure was asked for (:meth:`render`):
+        a run interrupted or failed before its figures waits for no start-up or early figure.
+        """
+        if terminate is None:
+            terminate = not self._rendered
         if terminate:
             stop = getattr(self._pool, "terminate_workers", None)  # Python >= 3.14
             if stop is not None:
