@@ -143,8 +143,10 @@ def run_experiment(
         report and plan files (the command line prints the result line there).
     figure_processes : int, optional
         Worker processes that draw the figures (:mod:`hapsplan.report.workers`), started
-        with the optimisation so that their start-up overlaps it; 0 draws them in this
-        process; default: one per CPU (at most 4), none with fewer than 4 CPUs or inside a
+        with the optimisation at the lowest CPU priority so that their start-up runs on
+        what it leaves idle (if none has finished its imports when the figures are due,
+        they are drawn in this process); 0 draws them in this process; default: one with
+        two or three CPUs, one per CPU (at most 4) with more, none with one CPU or inside a
         daemonic process (a sweep's pool worker); see
         :func:`hapsplan.report.workers.default_figure_workers`.
 
