@@ -55,7 +55,7 @@ MODULES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     ),
     "region": (
         ("src/hapsplan/region.py",),
-        ("tests/test_region.py", "tests/test_region_limits.py"),
+        ("tests/test_region.py", "tests/test_region_limits.py", "tests/test_region_fast_paths.py"),
     ),
     "visibility": (
         ("src/hapsplan/visibility.py",),
