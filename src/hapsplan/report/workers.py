@@ -8,12 +8,11 @@ a time from what the run folder holds (``config.toml``, ``summary.json``, ``hist
 The workers are started with the ``spawn`` context, never by forking the running process
 (its Embree scene and threads do not survive a fork). They are started before the
 optimisation (:func:`start_figure_workers` right after ``config.toml`` is written) at the
-lowest CPU priority (nice 19), so that their start-up
-(matplotlib's imports, the font lookups of a first figure, the scenario rebuilt from
-``config.toml``) runs on what the optimisation leaves idle and never slows it. The one
-figure that does not depend on the result, the receivers map, is drawn then too
-(:data:`EARLY_FIGURES`); its files are written only when the run asks for its figures,
-after ``summary.json``.
+lowest CPU priority (nice 19), so that their start-up (matplotlib's imports, the scenario
+rebuilt from ``config.toml``) runs on what the optimisation leaves idle and never slows
+it. The one figure that does not depend on the result, the receivers map, is drawn then
+too (:data:`EARLY_FIGURES`), with the font lookups of a first figure; its files are
+written only when the run asks for its figures, after ``summary.json``.
 
 When the optimisation ends before the workers are ready (a busy machine leaves them no
 idle CPU), :meth:`FigureWorkers.ready` says so and the run draws its figures itself, as it
@@ -89,11 +88,11 @@ def default_figure_workers() -> int:
 
 
 def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
-    """Worker start-up: nice value raised to ``nice`` (if lower), imports and fonts resolved
-    once (a small figure drawn and rendered), after which the event ``warm`` is set (the
-    worker now draws faster than the run's process could, which would start with these
-    imports); then the scenario rebuilt from the run's ``config.toml`` with its
-    satellite-only bound.
+    """Worker start-up: nice value raised to ``nice`` (if lower) and the imports, after which
+    the event ``warm`` is set (the worker now draws sooner than the run's process could,
+    which would start with these imports); then the scenario rebuilt from the run's
+    ``config.toml`` with its satellite-only bound. The fonts are looked up by the first
+    figure, the early one (:data:`EARLY_FIGURES`) for the first worker to be ready.
 
     Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
     reports the interruption in one line, as it does without workers.
@@ -103,15 +102,6 @@ def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
         os.nice(nice - os.nice(0))
     for module in _PRELOAD:
         importlib.import_module(module)
-    from hapsplan.report.style import figure_style, new_figure, render_figure
-
-    with figure_style():
-        fig = new_figure(1.0, 1.0)
-        ax = fig.add_subplot()
-        ax.plot([0.0, 1.0], [0.0, 1.0], label="τ ≥ 1 m")
-        ax.set_xlabel(r"$\sigma$ [m]")
-        ax.legend()
-        render_figure(fig, "png")
     warm.set()
     _STATE["run_dir"] = run_dir
     _ = _scenario().satellite_only_crlb_m  # the maps' first need, computed once here
@@ -246,8 +236,8 @@ class FigureWorkers:
         self._started = [self._pool.submit(os.getpid) for _ in range(self.n_workers - 1)]
 
     def ready(self, timeout: float | None = 0.0) -> bool:
-        """Whether a worker has its imports and fonts (waits up to ``timeout`` seconds for
-        one; ``None``: until one has)."""
+        """Whether a worker has its imports (waits up to ``timeout`` seconds for one;
+        ``None``: until one has)."""
         return self._warm.wait(timeout)
 
     def render(
