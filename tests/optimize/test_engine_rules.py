@@ -213,6 +213,17 @@ def test_result_lowest_f1_per_count_is_the_minimum_of_each_count():
     assert [r.evaluations for r in res.history] == [24, 48, 72]
 
 
+def test_the_initial_record_has_no_offspring_counters():
+    """Generation 0 made no children: every counter is zero, no rescue, SBX share NaN."""
+    state = ASDNSGA2(_objective, REGION, OptimizerSettings(population=12), seed=16).initialize()
+    r = state.history[0]
+    assert (r.crossover_children, r.sbx_children, r.mutated_children) == (0, 0, 0)
+    assert (r.projected_positions, r.duplicates_replaced, r.duplicates_kept) == (0, 0, 0)
+    assert r.elite_rescued is False and math.isnan(r.sbx_fraction)
+    number = np.bincount(state.counts)
+    assert r.count_histogram == {c: int(number[c]) for c in np.flatnonzero(number)}
+
+
 def test_engine_defaults_are_the_paper_preset_and_seed_zero():
     opt = ASDNSGA2(_objective, REGION)
     assert opt.settings == OptimizerSettings.preset("paper") and opt.seed == 0
