@@ -292,13 +292,13 @@ def _toy_objective(haps, active):
     return 60.0 / (1.0 + n) + np.abs(haps[..., :2]).sum(axis=(1, 2)) / (1e5 * n)
 
 
-def test_reused_ranks_and_generator_give_the_run_of_a_fresh_engine_per_step():
+def test_reused_ranks_give_the_run_of_a_fresh_engine_per_step():
     from hapsplan.optimize import ASDNSGA2, OptimizerSettings, OptimizerState
     from hapsplan.region import HapsRegion
 
     region = HapsRegion(np.array([40.7069, -74.0113, 0.0]))
     settings = OptimizerSettings.preset("paper", population=16, generations=6)
-    # one engine stepping two runs in turn (its remembered ranks and generator belong to the
+    # one engine stepping two runs in turn (the ranks it remembers belong to the
     # other run at every step) against a new engine, from the state's JSON, for every step
     shared = ASDNSGA2(_toy_objective, region, settings, seed=0)
     runs = [ASDNSGA2(_toy_objective, region, settings, seed=s).initialize() for s in (1, 2)]

@@ -46,17 +46,18 @@ class _FreshPositions:
         return out
 
 
-def _rng_from_state(
-    state: dict[str, Any], bit_gen: np.random.BitGenerator | None = None
-) -> np.random.Generator:
+#: Seeds the bit generator that :func:`_rng_from_state` then sets to a saved state: without
+#: a seed it would draw entropy from the operating system first, which costs more than a
+#: generation's tournament.
+_PLACEHOLDER_SEED = np.random.SeedSequence(0)
+
+
+def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
     """A generator that continues from ``state`` (``bit_generator.state``).
 
-    ``bit_gen``, when of the state's kind, is reused (its own state is replaced): a new bit
-    generator seeds itself from the operating system first, which costs more than a
-    generation's selection. The state setter copies the values, so ``state`` stays as it is.
+    The state setter copies the values, so ``state`` stays as it is.
     """
-    if bit_gen is None or type(bit_gen).__name__ != state["bit_generator"]:
-        bit_gen = getattr(np.random, state["bit_generator"])()
+    bit_gen = getattr(np.random, state["bit_generator"])(_PLACEHOLDER_SEED)
     bit_gen.state = state
     return np.random.Generator(bit_gen)
 
@@ -118,7 +119,6 @@ class ASDNSGA2:
         self.settings = settings if settings is not None else OptimizerSettings.preset("paper")
         self.seed = int(seed)
         self._box = np.array(region.box_enu_m, dtype=float)
-        self._bit_gen: np.random.BitGenerator | None = None  # reused by every step
         self._settings_dict: tuple[OptimizerSettings, dict[str, Any]] | None = None
         # (f1, counts, ranks) of the last population a step selected: ranks are a function of
         # (f1, counts) alone, so the next step reuses them when it starts from that population
@@ -335,8 +335,7 @@ class ASDNSGA2:
         """
         self._check_state(state)
         s = self.settings
-        rng = _rng_from_state(state.rng_state, self._bit_gen)
-        self._bit_gen = rng.bit_generator
+        rng = _rng_from_state(state.rng_state)
         counts = state.counts.astype(np.int64)
         pos = np.array(state.positions, dtype=float)
         f1 = np.array(state.f1, dtype=float)
