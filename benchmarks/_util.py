@@ -11,6 +11,8 @@ import csv
 import math
 import os
 import platform
+import resource
+import subprocess
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -22,6 +24,43 @@ import numpy as np
 RESULTS_DIR = Path(
     os.environ.get("HAPSPLAN_BENCH_RESULTS") or Path(__file__).resolve().parent / "results"
 )
+
+
+def child_env(base: dict | None = None, cache_dir: str | Path | None = None) -> dict:
+    """Environment for a timed child process that byte-compiles its imports once.
+
+    A user's installation imports hapsplan, pymoo and the rest from bytecode caches; a
+    session that sets ``PYTHONDONTWRITEBYTECODE`` would make every child compile hapsplan's
+    sources again (site-packages were compiled when they were installed), which is not what
+    a user waits for. The child writes its caches under ``cache_dir``
+    (``PYTHONPYCACHEPREFIX``), so the source tree stays clean; the first, untimed or
+    discarded round of a best-of-N fills them for both sides of a comparison.
+    """
+    env = dict(os.environ if base is None else base)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    if cache_dir is not None:
+        env["PYTHONPYCACHEPREFIX"] = str(cache_dir)
+    return env
+
+
+def timed_child(
+    cmd: Sequence[str], env: dict | None = None
+) -> tuple[float, float, subprocess.CompletedProcess[str]]:
+    """Wall time and CPU time (user + system) [s] of one child process run to completion.
+
+    The CPU time (the children's ``getrusage`` before and after) is the child's own, which a
+    busy machine disturbs far less than the wall time. Raises ``RuntimeError`` with the end
+    of its stderr when the child fails.
+    """
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(list(cmd), capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{list(cmd)[:4]} failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    return wall, cpu, proc
 
 
 def best_of(fn: Callable[[], Any], repeat: int = 5, number: int = 1) -> float:

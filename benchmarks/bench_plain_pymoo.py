@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -166,15 +165,6 @@ def solve(seed: int = 1) -> dict:
     }
 
 
-def _timed(cmd: list[str], env: dict | None = None) -> float:
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"{cmd[:4]} failed ({proc.returncode}): {proc.stderr[-2000:]}")
-    return wall
-
-
 def before_env() -> dict | None:
     """Environment that runs the hapsplan of ``HAPSPLAN_BENCH_BEFORE_SRC`` (a ``src`` folder
     of an earlier version), to time before and after in one alternating run; else None."""
@@ -187,17 +177,23 @@ def before_env() -> dict | None:
 def run(quick: bool = False, seed: int = 1) -> list[dict]:
     """hapsplan (figures and report off) and the plain script, alternately, best of N.
 
-    With ``HAPSPLAN_BENCH_BEFORE_SRC`` set, an earlier hapsplan is timed in the same
-    alternation (its row says "before").
+    Every child compiles its imports to bytecode once, in a scratch cache
+    (:func:`_util.child_env`), as an installation does; the first round fills the caches and
+    is discarded. Wall and CPU times (user + system of the child) are both reported: on a
+    busy machine the CPU ratio is the steadier one. With ``HAPSPLAN_BENCH_BEFORE_SRC`` set, an
+    earlier hapsplan is timed in the same alternation (its row says "before").
     """
-    repeat = 2 if quick else 3
+    from _util import child_env, timed_child
+
+    repeat = 3 if quick else 5
     before = before_env()
-    best = {"now": float("inf"), "before": float("inf"), "plain": float("inf")}
+    best = {k: [float("inf"), float("inf")] for k in ("now", "before", "plain")}
     summaries: dict[str, dict] = {}
     plain_result = None
     with tempfile.TemporaryDirectory(prefix="hapsplan-bench-") as tmp:
         cfg = Path(tmp) / "nofig.toml"
         cfg.write_text(NO_FIGURES, encoding="utf-8")
+        cache = Path(tmp) / "pycache"
         plain_cmd = [sys.executable, __file__, "--solve", "--seed", str(seed)]
         for k in range(repeat):
             versions = [("now", None)] + ([("before", before)] if before else [])
@@ -205,11 +201,13 @@ def run(quick: bool = False, seed: int = 1) -> list[dict]:
                 out = Path(tmp) / f"{name}{k}"
                 cmd = [sys.executable, "-m", "hapsplan", "run", "--seed", str(seed)]
                 cmd += ["--out", str(out), "--quiet", "--config", str(cfg)]
-                best[name] = min(best[name], _timed(cmd, env))
+                wall, cpu, _ = timed_child(cmd, child_env(env, cache))
+                if k:  # the first round compiles the bytecode caches
+                    best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
                 summaries[name] = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-            t0 = time.perf_counter()
-            proc = subprocess.run(plain_cmd, capture_output=True, text=True, check=True)
-            best["plain"] = min(best["plain"], time.perf_counter() - t0)
+            wall, cpu, proc = timed_child(plain_cmd, child_env(None, cache))
+            if k:
+                best["plain"] = [min(best["plain"][0], wall), min(best["plain"][1], cpu)]
             plain_result = json.loads(proc.stdout.strip().splitlines()[-1])
     rows = []
     for name in ("before", "now"):
@@ -220,9 +218,12 @@ def run(quick: bool = False, seed: int = 1) -> list[dict]:
             {
                 "version": name,
                 "problem": f"Wall Street, {POPULATION} x {GENERATIONS}, seed {seed}",
-                "hapsplan_s": best[name],
-                "plain_pymoo_s": best["plain"],
-                "ratio": best[name] / best["plain"],
+                "hapsplan_s": best[name][0],
+                "plain_pymoo_s": best["plain"][0],
+                "ratio": best[name][0] / best["plain"][0],
+                "hapsplan_cpu_s": best[name][1],
+                "plain_pymoo_cpu_s": best["plain"][1],
+                "cpu_ratio": best[name][1] / best["plain"][1],
                 "hapsplan_best": f"{b['count']} HAPS, {b['mean_crlb_m']:.2f} m",
                 "plain_best": f"{plain_result['count']} HAPS, {plain_result['mean_crlb_m']:.2f} m",
             }
