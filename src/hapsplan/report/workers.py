@@ -98,7 +98,7 @@ def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
     reports the interruption in one line, as it does without workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if os.nice(0) < nice:  # on Linux the worker was started at that priority already
+    if hasattr(os, "nice") and os.nice(0) < nice:  # on Linux it was started at that priority
         os.nice(nice - os.nice(0))
     for module in _PRELOAD:
         importlib.import_module(module)
@@ -207,7 +207,7 @@ class FigureWorkers:
         formats = load_config(self.run_dir / CONFIG).output.formats
         self.early_formats = tuple(dict.fromkeys(("png", *formats)))
         #: the workers' nice value: :data:`WORKER_NICE` above this process's, at most 19
-        self.nice = min(19, os.nice(0) + WORKER_NICE)
+        self.nice = min(19, os.nice(0) + WORKER_NICE) if hasattr(os, "nice") else 0
         self._warm = context.Event()
         self._pool = ProcessPoolExecutor(
             self.n_workers,
