@@ -171,3 +171,21 @@ def test_fisher_sums_of_candidates_by_receivers_by_links_has_their_shape():
     np.testing.assert_allclose(
         s[..., 7], (w * u[..., 0] * u[..., 1]).sum(-1), rtol=1e-12, atol=1e-14
     )
+
+
+def test_fisher_terms_into_a_larger_buffer_fill_its_first_ten_rows_only():
+    # docstring: with ``out`` the ten terms are written into out[0] ... out[9] and returned
+    from hapsplan.crlb import fisher_terms
+
+    rng = np.random.default_rng(11)
+    ux, uy, uz = rng.normal(size=(3, 4, 5))
+    w = rng.uniform(0.1, 1.0, size=(4, 5))
+    out = np.full((12, 4, 5), 7.0)
+    terms = fisher_terms(ux, uy, uz, w, out=out)
+    assert len(terms) == 10
+    hand = [w, w * ux, w * uy, w * uz, w * ux * ux, w * uy * uy, w * uz * uz]
+    hand += [w * ux * uy, w * ux * uz, w * uy * uz]
+    for got, row, ref in zip(terms, out[:10], hand, strict=True):
+        assert np.shares_memory(got, row)
+        np.testing.assert_allclose(got, ref, rtol=1e-15)
+    assert (out[10:] == 7.0).all()

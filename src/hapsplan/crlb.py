@@ -155,7 +155,7 @@ def sum_in_numpy_order(parts: Sequence[NDArray[np.float64] | None]) -> NDArray[n
         Their sum, a new array.
     """
     n = len(parts)
-    if n > 128:
+    if n > 128:  # pragma: no mutate (§2.3-4)
         like = next(p for p in parts if p is not None)
         return np.stack([np.zeros_like(like) if p is None else p for p in parts], -1).sum(-1)
 
@@ -167,7 +167,7 @@ def sum_in_numpy_order(parts: Sequence[NDArray[np.float64] | None]) -> NDArray[n
         for p in parts:
             res = add(res, p)
     else:
-        r = list(parts[:8])
+        r = list(parts[:8])  # pragma: no mutate (§2.3-6)
         top = n - n % 8
         for i in range(8, top, 8):
             r = [add(r[j], parts[i + j]) for j in range(8)]
