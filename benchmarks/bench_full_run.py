@@ -12,10 +12,12 @@ from ``summary.json``'s ``timing_s``:
   checkpoint and history files written after every generation (``checkpoints``);
 * outputs: summary, history and, when enabled, figures and report.
 
-Peak memory is the child's maximum resident set size (``os.wait4`` rusage, taken by a small
-launcher process so that the benchmark's own memory does not count). A second,
-in-process profile of the optimisation alone (no files) gives the share of the wall time spent
-in ray casting (``City.los_pairs``), in the rest of the objective and in the optimiser itself.
+Every child runs from bytecode caches in a scratch folder (``_util.child_env``), filled by
+one untimed run of each version first, as an installation does. Peak memory is the child's
+maximum resident set size (``os.wait4`` rusage, taken by a small launcher process so that
+the benchmark's own memory does not count). A second, in-process profile of the
+optimisation alone (no files) gives the share of the wall time spent in ray casting, in the
+rest of the objective and in the optimiser itself.
 
 Goals: under 5 s total without figures; peak memory under 500 MB; ray casting the largest
 share of the optimisation.
@@ -31,7 +33,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _util import table, write_csv  # noqa: E402
+
+from _util import child_env, table, write_csv  # noqa: E402
 
 NO_FIGURES = "[output]\nfigures = false\nreport = false\n"
 
@@ -57,6 +60,10 @@ _WITH_WORKERS = (
 )
 
 
+#: Bytecode cache of the children (``_util.child_env``), set by :func:`run` for its duration.
+_PYCACHE: str | None = None
+
+
 def one_run(
     figures: bool, seed: int = 1, env: dict | None = None, workers: bool = False, pdf: bool = False
 ) -> dict:
@@ -77,7 +84,10 @@ def one_run(
             cfg.write_text(text, encoding="utf-8")
             cmd += ["--config", str(cfg)]
         proc = subprocess.run(
-            [sys.executable, "-c", _LAUNCHER, *cmd[1:]], capture_output=True, text=True, env=env
+            [sys.executable, "-c", _LAUNCHER, *cmd[1:]],
+            capture_output=True,
+            text=True,
+            env=child_env(env, _PYCACHE),
         )
         wall_s, code, maxrss_kb = proc.stdout.strip().splitlines()[-1].split()
         if int(code) != 0:
@@ -188,7 +198,7 @@ def startup_time(env: dict | None = None, repeat: int = 5) -> float:
         best = float("inf")
         for _ in range(repeat):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code], check=True, env=env)
+            subprocess.run([sys.executable, "-c", code], check=True, env=child_env(env, _PYCACHE))
             best = min(best, time.perf_counter() - t0)
     return best
 
@@ -207,14 +217,22 @@ def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
     if before:
         variants += [(False, before, False, False), (True, before, False, False)]
     best: dict[int, dict] = {}
-    for _ in range(repeat):  # alternating: every variant once per round, best of the rounds
-        for k, (figures, env, workers, pdf) in enumerate(variants):
-            r = one_run(figures, env=env, workers=workers, pdf=pdf)
-            if k not in best or r["wall_s"] < best[k]["wall_s"]:
-                best[k] = r
-    rows = [best[k] for k in range(len(variants))]
-    for r, (_, env, _, _) in zip(rows, variants, strict=True):
-        r["startup_cli_s"] = startup_time(env)
+    global _PYCACHE
+    with tempfile.TemporaryDirectory(prefix="hapsplan-bench-pycache-") as cache:
+        _PYCACHE = cache
+        try:
+            for env in (None, before) if before else (None,):  # fill the bytecode caches
+                one_run(True, env=env)
+            for _ in range(repeat):  # alternating: every variant once per round, best of rounds
+                for k, (figures, env, workers, pdf) in enumerate(variants):
+                    r = one_run(figures, env=env, workers=workers, pdf=pdf)
+                    if k not in best or r["wall_s"] < best[k]["wall_s"]:
+                        best[k] = r
+            rows = [best[k] for k in range(len(variants))]
+            for r, (_, env, _, _) in zip(rows, variants, strict=True):
+                r["startup_cli_s"] = startup_time(env)
+        finally:
+            _PYCACHE = None
     profiles = [
         min(
             (in_process_profile(threads=t) for _ in range(repeat)),
