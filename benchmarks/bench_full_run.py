@@ -141,7 +141,6 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
     time and the shares are exact; with 2 threads the objective's chunks overlap and only the
     total is meaningful.
     """
-    import hapsplan.city as city_mod
     from hapsplan.config import RunConfig
     from hapsplan.optimize import ASDNSGA2, OptimizerSettings
     from hapsplan.scenario import Scenario
@@ -151,13 +150,14 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
     _ = scenario.satellite_only_crlb_m
     scenario.city.engine.n_threads = threads
     acc = {"los": 0.0, "rays": 0, "objective": 0.0}
-    los_pairs = city_mod.City.los_pairs
+    engine_cls = type(scenario.city.engine)
+    occluded = engine_cls.occluded  # every Embree query of the objective goes through it
 
-    def timed_los(self, rx, src):
+    def timed_occluded(self, origins, *args, **kwargs):
         t0 = time.perf_counter()
-        out = los_pairs(self, rx, src)
+        out = occluded(self, origins, *args, **kwargs)
         acc["los"] += time.perf_counter() - t0
-        acc["rays"] += len(out)
+        acc["rays"] += len(origins)
         return out
 
     def objective(haps, active):
@@ -166,7 +166,7 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
         acc["objective"] += time.perf_counter() - t0
         return out
 
-    city_mod.City.los_pairs = timed_los
+    engine_cls.occluded = timed_occluded
     try:
         opt = ASDNSGA2(objective, scenario.region, OptimizerSettings.from_config(config), seed)
         t0 = time.perf_counter()
@@ -175,7 +175,7 @@ def in_process_profile(generations: int = 100, seed: int = 1, threads: int = 1) 
             state = opt.step(state)
         total = time.perf_counter() - t0
     finally:
-        city_mod.City.los_pairs = los_pairs
+        engine_cls.occluded = occluded
     return {
         "threads": threads,
         "optimisation_s": total,
