@@ -125,6 +125,9 @@ def test_outside_the_fast_path_is_none(tmp_path, header, body):
 
 
 def test_not_a_ply_header_is_none(tmp_path):
+    path = _write(tmp_path / "magic.ply", _simple(), _VBODY + _FBODY)
+    path.write_bytes(b"plx" + path.read_bytes()[3:])  # a sound header without the magic
+    assert read_binary_ply(path) is None
     path = tmp_path / "x.ply"
     path.write_bytes(b"plz\nformat binary_little_endian 1.0\nend_header\n")
     assert read_binary_ply(path) is None
@@ -168,3 +171,24 @@ def test_fast_path_refusals_are_exact_sentences(tmp_path):
     with pytest.raises(CityError) as exc:
         read_mesh_file(folder)
     assert str(exc.value).startswith(f"city file {folder} could not be read as a mesh (")
+
+
+def test_the_header_ends_at_the_first_end_header_within_64_kib(tmp_path):
+    """A body whose bytes spell ``end_header`` is still body; a header that runs past
+    64 KiB is left to trimesh."""
+    header = _simple()[:2] + [f"property uchar c{k}" for k in range(10)] + _simple()[2:]
+    vert = np.zeros(3, [*[(f"c{k}", "u1") for k in range(10)], ("x", "<f4"), ("y", "<f4"),
+                        ("z", "<f4")])  # fmt: skip
+    for k, byte in enumerate(b"end_header"):
+        vert[f"c{k}"] = byte
+    vert["x"] = [1.0, 2.0, 3.0]
+    path = _write(tmp_path / "spell.ply", header, vert.tobytes() + _FBODY)
+    v, f = read_binary_ply(path)
+    np.testing.assert_array_equal(v[:, 0], [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(f, [[0, 1, 2]])
+    long = [_simple()[0], *(["comment " + "x" * 100] * 700), *_simple()[1:]]
+    path = _write(tmp_path / "long.ply", long, _VBODY + _FBODY)
+    assert path.read_bytes().find(b"end_header") > 65536
+    assert read_binary_ply(path) is None
+    v, f = read_mesh_file(path)  # trimesh reads it
+    np.testing.assert_array_equal(f, [[0, 1, 2]])
