@@ -202,3 +202,33 @@ def test_bad_scenes_are_one_exact_sentence(tmp_path):
     assert str(exc.value) == (
         f"mesh file {tmp_path / 'm' / 'none.ply'} (referenced by {path}) does not exist"
     )
+
+
+def test_names_undefined_defaults_and_missing_values(tmp_path):
+    (tmp_path / "m").mkdir()
+    tri = trimesh.Trimesh([[0, 0, 0], [4, 0, 0], [0, 4, 0]], [[0, 1, 2]], process=False)
+    tri.export(tmp_path / "m" / "part.ply")
+    body = (
+        '<shape type="ply" id="terrain-7"><string name="filename" value="m/part.ply"/></shape>'
+        '<shape type="ply"><string name="filename" value="m/part.ply"/></shape>'
+        '<shape type="$nope" id="x"/>'
+    )
+    scene = load_mitsuba(_scene(tmp_path, body), ORIGIN)
+    np.testing.assert_array_equal(scene.ground_face, [True, False])  # the id names it ground
+    assert scene.load_report.skipped == {"unsupported shape type '$nope'": 1}
+    path = _scene(tmp_path, '<shape type="ply" id="a"><string name="filename"/></shape>')
+    with pytest.raises(CityError) as exc:
+        load_mitsuba(path, ORIGIN)
+    assert str(exc.value) == f"city file {path} has a ply shape without a filename"
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_a_transform_that_overflows_is_refused(tmp_path):
+    path = _scene(
+        tmp_path,
+        '<shape type="rectangle" id="p"><transform name="to_world">'
+        '<translate x="1e308"/><translate x="1e308"/></transform></shape>',
+    )
+    with pytest.raises(CityError) as exc:
+        load_mitsuba(path, ORIGIN)
+    assert str(exc.value) == f"city file {path} has non-finite vertex coordinates"

@@ -192,3 +192,25 @@ def test_the_header_ends_at_the_first_end_header_within_64_kib(tmp_path):
     assert read_binary_ply(path) is None
     v, f = read_mesh_file(path)  # trimesh reads it
     np.testing.assert_array_equal(f, [[0, 1, 2]])
+
+
+def test_load_mesh_report_source_axes_and_sentences(tmp_path):
+    from hapsplan.city import load_mesh
+
+    v = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 10.0]])
+    header = _simple()
+    body = v.astype("<f4").tobytes() + _FBODY
+    path = _write(tmp_path / "m.ply", header, body)
+    scene = load_mesh(path, [40.0, -74.0, 0.0])
+    assert scene.load_report.loaded == 1 and scene.load_report.skipped == {}
+    assert scene.source == f"mesh:{path} (1 triangles)"
+    np.testing.assert_array_equal(scene.vertices_enu_m, v)
+    # glTF's y up: (x, y, z) -> east x, north -z, up y
+    yup = load_mesh(path, [40.0, -74.0, 0.0], up="y").vertices_enu_m
+    np.testing.assert_array_equal(yup, [[1.0, -3.0, 2.0], [4.0, -6.0, 5.0], [7.0, -10.0, 8.0]])
+    with pytest.raises(CityError) as exc:
+        load_mesh(path, [40.0, -74.0, 0.0], up="x")
+    assert str(exc.value) == f"city file {path}: up must be 'z' or 'y', not 'x'"
+    with pytest.raises(CityError) as exc:
+        load_mesh(path, [40.0, np.inf, 0.0])
+    assert str(exc.value) == f"city file {path}: origin_lla must be finite (lat_deg, lon_deg, h_m)"
