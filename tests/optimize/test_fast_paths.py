@@ -416,3 +416,19 @@ def test_environmental_selection_matches_the_loop_over_fronts():
         ref = _environmental_selection_reference(f1, counts, z, n_survive, settings, rngs[1])
         np.testing.assert_array_equal(got[0], ref[0])
         assert got[1] == ref[1] and rngs[0].random() == rngs[1].random()
+
+
+def test_assignment_is_scipys_function_without_importing_scipy_optimize():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from hapsplan.optimize.operators import _linear_sum_assignment\n"
+        "lsa = _linear_sum_assignment()\n"
+        "assert 'scipy.optimize' not in sys.modules, 'the whole package was imported'\n"
+        "import scipy.optimize\n"
+        "assert lsa is scipy.optimize.linear_sum_assignment\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

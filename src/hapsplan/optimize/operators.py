@@ -8,7 +8,12 @@ is :meth:`hapsplan.region.HapsRegion.project`, applied by the engine after each 
 
 from __future__ import annotations
 
+import functools
+import importlib.machinery
+import importlib.util
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,13 +21,30 @@ from numpy.typing import ArrayLike, NDArray
 from hapsplan.optimize.settings import OptimizerSettings
 
 
+@functools.cache
 def _linear_sum_assignment() -> Callable:
-    """:func:`scipy.optimize.linear_sum_assignment`, imported on first use.
+    """:func:`scipy.optimize.linear_sum_assignment`, loaded on first use.
 
-    SciPy loads when the first alignment runs, not at start-up. A scenario has loaded it
-    by then anyway: the Fisher information of its mixtures uses SciPy's ``logsumexp`` and
-    ``simpson`` (:func:`hapsplan.errors.fisher_information`).
+    The function is the one of SciPy's compiled module ``scipy.optimize._lsap`` (the public
+    name is that very function). Importing ``scipy.optimize`` runs the whole package's
+    imports, about a quarter of a second, within the first generation of a run; loading the
+    compiled module by itself takes under a millisecond. Where SciPy is laid out otherwise,
+    the public import is used.
     """
+    if "scipy.optimize" not in sys.modules:
+        try:
+            scipy_spec = importlib.util.find_spec("scipy")
+            folder = Path(scipy_spec.origin).parent / "optimize"  # type: ignore[union-attr]
+            for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                if (folder / f"_lsap{suffix}").is_file():
+                    spec = importlib.util.spec_from_file_location(
+                        "scipy.optimize._lsap", folder / f"_lsap{suffix}"
+                    )
+                    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+                    spec.loader.exec_module(module)  # type: ignore[union-attr]
+                    return module.linear_sum_assignment
+        except (ImportError, AttributeError, OSError, TypeError):
+            pass
     from scipy.optimize import linear_sum_assignment
 
     return linear_sum_assignment
