@@ -241,6 +241,13 @@ def test_count_gene_mutation_follows_the_polynomial_mutation_and_rounding():
     assert stats.chisquare(observed, np.array(probs) * n).pvalue > 1e-3, (observed, probs)
     active = np.arange(8)[None, :] < k[:, None]
     assert np.all(x[~active] == 0.0)
+    # each gene selected with probability 1/2 on its own: the count changes with probability
+    # P(count gene selected) P(its step >= 0.5) = upper_tail(0.5) / 2, whatever the others do
+    half = OptimizerSettings(mutation="per_gene", mutation_gene_prob=0.5, eta_mutation=eta)
+    k, _, _ = mutate_population(
+        counts, pos, np.ones(n, bool), half, BOX, rng, lambda m: REGION.sample(rng, m)
+    )
+    assert _binomial_band(int(np.count_nonzero(k != 1)), n, 0.5 * upper_tail(0.5))
     fresh = active.copy()
     fresh[:, 0] = False
     assert REGION.contains(x[fresh], tol_m=0.0).all()
