@@ -89,6 +89,130 @@ def test_invalid_gaussian_is_rejected():
         Gaussian(-1.0)
 
 
+# ------------------------------------------------ psi's two kernels give SciPy's floats
+def _random_mixtures(n, seed, max_nodes=60_000):
+    """Mixtures of 1-5 components, sigmas 0.05-300 m, means spread up to 2 km; those whose
+    quadrature grid would exceed ``max_nodes`` are drawn again (to keep the test short)."""
+    from hapsplan.errors import QUADRATURE_HALF_WIDTH_SIGMA, QUADRATURE_NODES_PER_SIGMA
+
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        j = int(rng.integers(1, 6))
+        weights = rng.dirichlet(np.ones(j))
+        weights[-1] = 1.0 - weights[:-1].sum()
+        means = rng.normal(scale=rng.choice([1.0, 50.0, 2000.0]), size=j)
+        sigmas = np.exp(rng.uniform(np.log(0.05), np.log(300.0), size=j))
+        span = np.max(means + QUADRATURE_HALF_WIDTH_SIGMA * sigmas) - np.min(
+            means - QUADRATURE_HALF_WIDTH_SIGMA * sigmas
+        )
+        if span / sigmas.min() * QUADRATURE_NODES_PER_SIGMA > max_nodes:
+            continue
+        out.append(GaussianMixture(tuple(means), tuple(sigmas), tuple(np.abs(weights))))
+    return out
+
+
+def _shipped_mixtures():
+    """Every Gaussian mixture the package ships: Table I and the configuration defaults."""
+    from hapsplan.build import link_error_models
+    from hapsplan.config import RunConfig
+
+    errors = RunConfig().errors
+    models = [m for links in PAPER_TABLE_I.values() for m in (links.los, links.nlos)]
+    for lc in (errors.satellite, errors.haps):
+        links = link_error_models(lc)
+        models += [links.los, links.nlos]
+    return [m for m in models if isinstance(m, GaussianMixture)]
+
+
+def _psi_with_scipy(model):
+    """fisher_information's grid and integrand, with SciPy's logsumexp and simpson."""
+    from scipy.integrate import simpson
+    from scipy.special import logsumexp
+
+    from hapsplan.errors import QUADRATURE_HALF_WIDTH_SIGMA, QUADRATURE_NODES_PER_SIGMA
+
+    means, sigmas, weights = (np.asarray(v) for v in (model.means_m, model.sigmas_m, model.weights))
+    lo = float(np.min(means - QUADRATURE_HALF_WIDTH_SIGMA * sigmas))
+    hi = float(np.max(means + QUADRATURE_HALF_WIDTH_SIGMA * sigmas))
+    n = int(np.ceil((hi - lo) / np.min(sigmas) * QUADRATURE_NODES_PER_SIGMA)) | 1
+    x = np.linspace(lo, hi, max(n, 2001))
+    with np.errstate(divide="ignore"):
+        log_w = np.log(weights)
+    xx = x[:, None]
+    log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((xx - means) / sigmas) ** 2
+    log_p = logsumexp(log_c, axis=-1)
+    resp = np.exp(log_c - logsumexp(log_c, axis=-1, keepdims=True))
+    score = np.sum(resp * (-(xx - means) / sigmas**2), axis=-1)
+    return float(simpson(np.exp(log_p) * score**2, x=x)), x, log_p, score
+
+
+def test_psi_density_and_score_are_scipys_floats_for_shipped_and_random_mixtures():
+    shipped = _shipped_mixtures()
+    assert len(shipped) == 4  # satellite and HAPS NLOS, in Table I and in the defaults
+    for model in shipped + _random_mixtures(60, seed=11):
+        ref, x, log_p, score = _psi_with_scipy(model)
+        assert fisher_information(model) == ref, model
+        np.testing.assert_array_equal(model.log_pdf(x), log_p)
+        np.testing.assert_array_equal(model.score(x), score)
+
+
+def test_log_sum_exp_is_scipys_float_with_ties_and_distant_terms():
+    from scipy.special import logsumexp
+
+    from hapsplan.errors import _log_sum_exp
+
+    rng = np.random.default_rng(7)
+    cases = [
+        rng.normal(scale=30.0, size=(257, 3)),
+        rng.normal(scale=800.0, size=(64, 5)),  # terms far below the largest
+        np.array([[0.0, 0.0, -1.0], [2.0, -np.inf, 2.0], [-5.0, -np.inf, -np.inf]]),
+        np.array([[1000.0, 999.0], [-1000.0, -2000.0]]),  # exp would overflow / underflow
+        rng.normal(size=(4, 6, 3)),
+    ]
+    for a in cases:
+        np.testing.assert_array_equal(_log_sum_exp(a), logsumexp(a, axis=-1))
+    # against the definition where it does not overflow
+    a = rng.normal(size=(50, 4))
+    np.testing.assert_allclose(_log_sum_exp(a), np.log(np.exp(a).sum(-1)), rtol=1e-15)
+
+
+def test_simpson_is_scipys_float_and_the_textbook_rule():
+    from scipy.integrate import simpson
+
+    from hapsplan.errors import _simpson
+
+    rng = np.random.default_rng(3)
+    for n in (3, 5, 2001, 4097):
+        x = np.linspace(-40.0, 55.0, n)
+        y = np.exp(-0.5 * (x / 7.0) ** 2) * (1 + rng.random(n))
+        assert _simpson(y, x) == float(simpson(y, x=x))
+        x_uneven = np.sort(rng.uniform(-1.0, 1.0, n))
+        assert _simpson(y, x_uneven) == float(simpson(y, x=x_uneven))
+    x = np.linspace(0.0, 1.0, 11)
+    y = x**3
+    textbook = (x[1] - x[0]) / 3 * (y[0] + 4 * y[1:-1:2].sum() + 2 * y[2:-1:2].sum() + y[-1])
+    assert _simpson(y, x) == pytest.approx(0.25, rel=1e-14)  # exact for cubics
+    assert _simpson(y, x) == pytest.approx(textbook, rel=1e-14)
+    # a parabola on an uneven grid is integrated exactly: int_0^2 x^2 dx = 8/3
+    x = np.array([0.0, 0.3, 1.1, 1.2, 2.0])
+    assert _simpson(x**2, x) == pytest.approx(8.0 / 3.0, rel=1e-14)
+
+
+def test_psi_loads_no_scipy():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from hapsplan.errors import PAPER_TABLE_I\n"
+        "[links.psi_nlos_per_m2 for links in PAPER_TABLE_I.values()]\n"
+        "print('scipy' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 # ------------------------------------------------- the score, sampling, the quadrature grid
 def _mixture_pdf_and_derivative(model, x):
     """p(x) and p'(x) of a mixture written out from its definition (no log domain)."""

@@ -11,6 +11,10 @@ References
        Prentice Hall, 1993, Sec. 3.
 .. [2] H. Zheng, M. Atia, H. Yanikomeroglu, "Optimized Deployment of HAPS Systems for GNSS
        Localization Enhancement in Urban Environments", arXiv:2602.07876v1, Table I.
+.. [3] P. Blanchard, D. J. Higham, N. J. Higham, "Accurately computing the log-sum-exp and
+       softmax functions," *IMA J. Numer. Anal.*, vol. 41, no. 4, pp. 2311-2330, 2021.
+.. [4] K. V. Cartwright, "Simpson's rule cumulative integration with MS Excel and
+       irregularly-spaced data," *J. Math. Sci. Math. Educ.*, vol. 12, no. 2, pp. 1-9, 2017.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "Gaussian",
@@ -112,9 +117,7 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
-
-        return logsumexp(log_c, axis=-1)
+        return _log_sum_exp(log_c)
 
     def score(self, x_m: np.ndarray) -> np.ndarray:
         """Score ``d/dx log p(x)`` [1/m], from the component responsibilities."""
@@ -123,9 +126,7 @@ class GaussianMixture:
         with np.errstate(divide="ignore"):
             log_w = np.log(weights)
         log_c = log_w - 0.5 * np.log(2 * np.pi) - np.log(sigmas) - 0.5 * ((x - means) / sigmas) ** 2
-        from scipy.special import logsumexp  # SciPy loads on first use, not at start-up
-
-        resp = np.exp(log_c - logsumexp(log_c, axis=-1, keepdims=True))
+        resp = np.exp(log_c - _log_sum_exp(log_c)[..., None])
         return np.sum(resp * (-(x - means) / sigmas**2), axis=-1)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -143,6 +144,49 @@ class GaussianMixture:
 
 
 ErrorModel = Gaussian | GaussianMixture
+
+
+# The two numerical steps of psi are written out below (``docs/theory.md`` §4) rather than
+# imported from SciPy: importing ``scipy.special`` and ``scipy.integrate`` costs about a fifth
+# of a whole default run, for two formulas. They are the forms SciPy 1.17 evaluates, so psi
+# is SciPy's float bit for bit (``tests/test_errors.py`` compares them with ``==``).
+def _log_sum_exp(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``log sum_j exp(a_j)`` over the last axis of finite log terms, without overflow.
+
+    The largest term ``a_max`` (``m`` of them where they tie) is taken out of the sum,
+    ``a_max + log m + log1p(sum_{a_j < a_max} exp(a_j - a_max) / m)`` [3]_, which keeps the
+    small terms' precision. Every term of a mixture's log density is finite (a component of
+    weight zero gives ``-inf``, and at least one weight is positive).
+    """
+    a_max = np.max(a, axis=-1, keepdims=True)
+    is_max = a == a_max
+    m = np.sum(is_max, axis=-1, keepdims=True, dtype=a.dtype)
+    rest = np.sum(np.exp(np.where(is_max, -np.inf, a) - a_max), axis=-1, keepdims=True)
+    return (np.log1p(rest / m) + np.log(m) + a_max)[..., 0]
+
+
+def _simpson(y: NDArray[np.float64], x: NDArray[np.float64]) -> float:
+    """Composite Simpson integral of samples ``y`` at increasing abscissae ``x`` (odd count).
+
+    Each pair of intervals ``h0, h1`` contributes the integral of the parabola through its
+    three samples, ``(h0 + h1)/6 [(2 - h1/h0) y0 + (h0 + h1)^2/(h0 h1) y1 + (2 - h0/h1) y2]``
+    [4]_; on a uniform grid this is the textbook ``h/3 (y0 + 4 y1 + y2)``. The rule is written
+    for the grid as stored, whose spacings differ from each other by rounding.
+    """
+    h = np.diff(x)
+    h0, h1 = h[0::2], h[1::2]
+    hsum = h0 + h1
+    h0divh1 = h0 / h1
+    terms = (
+        hsum
+        / 6.0
+        * (
+            y[0:-2:2] * (2.0 - 1.0 / h0divh1)
+            + y[1:-1:2] * (hsum * (hsum / (h0 * h1)))
+            + y[2::2] * (2.0 - h0divh1)
+        )
+    )
+    return float(np.sum(terms))
 
 
 def fisher_information(model: ErrorModel) -> float:
@@ -174,9 +218,7 @@ def fisher_information(model: ErrorModel) -> float:
     n = int(np.ceil((hi - lo) / np.min(sigmas) * QUADRATURE_NODES_PER_SIGMA)) | 1  # odd
     x = np.linspace(lo, hi, max(n, 2001))
     integrand = np.exp(model.log_pdf(x)) * model.score(x) ** 2
-    from scipy.integrate import simpson  # SciPy loads on first use, not at start-up
-
-    return float(simpson(integrand, x=x))
+    return _simpson(integrand, x)
 
 
 @dataclass(frozen=True)
