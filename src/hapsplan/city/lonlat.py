@@ -38,8 +38,13 @@ def has_area_lonlat(geoms_ll: NDArray[np.object_]) -> NDArray[np.bool_]:
 
 
 def ring_has_area_lonlat(ring_ll: NDArray[np.float64]) -> bool:
-    """True when a closed lon/lat ring (N, 2) [deg] encloses more than 1e-3 m^2 (shoelace)."""
-    x, y = ring_ll[:, 0], ring_ll[:, 1]
+    """True when a closed lon/lat ring (N, 2) [deg] encloses more than 1e-3 m^2 (shoelace).
+
+    The shoelace runs on offsets from the first vertex: on the degrees themselves its two
+    dot products (~1e3 deg^2) would cancel to within their rounding (~1e-13 deg^2, some
+    1e-3 m^2), the size of the threshold.
+    """
+    x, y = ring_ll[:, 0] - ring_ll[0, 0], ring_ll[:, 1]
     area_deg2 = 0.5 * abs(float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])))
     return area_deg2 * _M_PER_DEG**2 * np.cos(np.radians(float(y.mean()))) > MIN_FOOTPRINT_AREA_M2
 
