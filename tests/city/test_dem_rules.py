@@ -219,3 +219,40 @@ def test_a_building_stands_on_the_lowest_terrain_under_it():
     assert base[0] == pytest.approx(6.0, abs=1e-12)  # the sunken node inside
     assert base[1] == pytest.approx(10.0 + 0.1 * 12, abs=1e-12)  # its west corners
     assert np.isnan(base[2])  # no terrain under it
+
+
+def _pixel_range(bounds_enu, west, north, n_px):
+    """The pixel columns and rows a window over ``bounds_enu`` holds: those the box's UTM
+    bounding box touches, one more on each side, within the raster (pyproj throughout)."""
+    lat0, lon0, h0 = (float(x) for x in ORIGIN)
+    topo = pyproj.Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=cart +ellps=WGS84 +step +proj=topocentric +ellps=WGS84 "
+        f"+lat_0={lat0} +lon_0={lon0} +h_0={h0}"
+    )
+    e0, n0, e1, n1 = bounds_enu
+    e, n = np.array([e0, e1, e1, e0]), np.array([n0, n0, n1, n1])
+    lon, lat, _ = topo.transform(e, n, np.zeros(4), direction="INVERSE", radians=True)
+    x, y = pyproj.Transformer.from_crs("EPSG:4326", CRS, always_xy=True).transform(
+        np.degrees(lon), np.degrees(lat)
+    )
+    c0 = max(0, math.floor((min(x) - west) / RES) - 1)
+    c1 = min(n_px, math.ceil((max(x) - west) / RES) + 1)
+    r0 = max(0, math.floor((north - max(y)) / RES) - 1)
+    r1 = min(n_px, math.ceil((north - min(y)) / RES) + 1)
+    return c1 - c0, r1 - r0, west + RES * (c0 + 0.5), north - RES * (r0 + 0.5)
+
+
+@pytest.mark.parametrize(
+    "bounds", [(-12.0, -8.0, 14.0, 6.0), (-130.0, -3.0, -90.0, 140.0), (-95.0, 95.0, 10.0, 99.0)]
+)
+def test_the_window_holds_exactly_the_touched_pixels_and_one_more(tmp_path, bounds):
+    x0, y0 = _origin_utm()
+    west, north = x0 - 100.0, y0 + 100.0
+    z = np.add.outer(np.arange(40.0), 100.0 * np.arange(40.0))  # z = row + 100 col
+    path, *_ = _write(tmp_path / "w.tif", z, west=west, north=north)
+    t = load_dem(path, ORIGIN, bounds_enu_m=bounds)
+    nc, nr, x_first, y_first = _pixel_range(bounds, west, north, 40)
+    assert t.source.endswith(f"(EPSG:32618, {nr} x {nc} nodes, stride 1)")
+    # the first node is the window's north-west pixel: its elevation names its row and column
+    col, row = round((x_first - west) / RES - 0.5), round((north - y_first) / RES - 0.5)
+    assert t.vertices_enu_m[0, 2] + ORIGIN[2] == pytest.approx(row + 100.0 * col, abs=0.01)
