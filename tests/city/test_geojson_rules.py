@@ -83,7 +83,7 @@ def test_the_classmethod_passes_every_option_on(tmp_path):
         levels_by_type={"house": 3},
     )
     np.testing.assert_allclose(city.heights_m, [30.0, 12.0], atol=1e-12)
-    assert city.base_m[0] == pytest.approx(2.0, abs=1e-4)  # the corner is the origin
+    assert city.base_m[0] == pytest.approx(2.0, abs=1e-6)  # its first corner is the origin
     np.testing.assert_array_equal(city.origin_lla, [LAT0, LON0, 0.0])
     levels = City.from_geojson(path, height_property="none", metres_per_level=4.0)
     np.testing.assert_allclose(levels.heights_m, [8.0, 9.0], atol=1e-12)
@@ -117,6 +117,7 @@ def test_rings_holes_and_multipolygon_parts(tmp_path):
         "not a feature",
     ]
     fs = load_geojson(_write(tmp_path / "r.geojson", feats))
+    assert not any(p.has_z for p in fs.footprints_enu_m)  # footprints in the ENU plane
     rep = fs.load_report
     assert rep.loaded == 3
     assert rep.skipped == {"no ring with an area": 2, "not a polygon": 3}
@@ -228,3 +229,24 @@ def test_argument_refusals_are_exact_sentences(tmp_path):
     with pytest.raises(CityError) as exc:
         load_geojson(binary)
     assert str(exc.value).startswith(f"city file {binary} is not valid JSON (")
+
+
+@pytest.mark.parametrize(
+    "lon,lat,ok",
+    [(-74.0, 90.5, False), (360.5, 40.0, False), (-360.5, 40.0, False), (-74.0, -90.5, False),
+     (-74.0, 89.9, True), (359.9, 40.0, True)],
+)  # fmt: skip
+def test_longitudes_to_360_and_latitudes_to_90_are_accepted(tmp_path, lon, lat, ok):
+    """One vertex of the second feature moved to (lon, lat); the first stays near New York."""
+    ring = _ring(0, 3)
+    ring[2] = [lon, lat]
+    feats = [_feature({"height_roof": 30}, [_ring(0, 0)]), _feature({"height_roof": 30}, [ring])]
+    path = _write(tmp_path / "far.geojson", feats)
+    if ok:
+        assert load_geojson(path, origin_lla=[LAT0, LON0, 0.0]).load_report.loaded == 2
+        return
+    with pytest.raises(CityError) as exc:
+        load_geojson(path)
+    assert str(exc.value).startswith(
+        f"city file {path} has coordinates outside lon/lat range (e.g. {lon:g}, {lat:g}): "
+    )
