@@ -136,7 +136,7 @@ def test_a_city_on_terrain_in_another_frame_is_refused_and_a_mesh_city_keeps_its
     v = np.array([[-50, -50, 1], [50, -50, 1], [50, 50, 1], [-50, 50, 1]], dtype=float)
     f = np.array([[0, 1, 2], [0, 2, 3]])
     flat = City.from_footprints([box(0, 0, 10, 10)], [5.0], ORIGIN, source="blocks")
-    other = TerrainMesh(v, f, ORIGIN + [1e-8, 0, 0], "dem:x")
+    other = TerrainMesh(v, f, ORIGIN + [3e-9, 0, 0], "dem:x")  # 1e-9 deg is the limit
     with pytest.raises(CityError) as exc:
         flat.on_terrain(other)
     assert str(exc.value) == "dem:x is not in the frame of blocks"
