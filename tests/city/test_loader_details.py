@@ -90,3 +90,39 @@ def test_meshes_are_handed_on_without_merging_vertices(tmp_path):
     mesh = city.to_trimesh()
     np.testing.assert_array_equal(mesh.vertices, city.vertices_enu_m)
     np.testing.assert_array_equal(mesh.faces, city.faces)
+
+
+def test_file_checks_and_the_origin_rule_by_hand(tmp_path):
+    from hapsplan.city import CityError
+    from hapsplan.city.files import check_file, check_origin, default_origin, parse_xml
+
+    with pytest.raises(CityError) as exc:
+        check_file(tmp_path / "no.osm")
+    assert str(exc.value) == f"city file {tmp_path / 'no.osm'} does not exist"
+    with pytest.raises(CityError) as exc:
+        check_file(tmp_path)
+    assert str(exc.value) == f"city file {tmp_path} is not a regular file"
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<osm><node></osm>")
+    with pytest.raises(CityError) as exc:
+        parse_xml(bad)
+    assert str(exc.value).startswith(f"city file {bad} is not well-formed XML (mismatched tag")
+    evil = tmp_path / "evil.xml"
+    evil.write_text('<?xml version="1.0"?><!DOCTYPE r [<!ENTITY e "x">]><r>&e;</r>')
+    with pytest.raises(CityError) as exc:
+        parse_xml(evil)
+    assert str(exc.value) == (
+        f"city file {evil} was rejected because it uses forbidden XML constructs "
+        "(EntitiesForbidden)"
+    )
+    good = tmp_path / "good.xml"
+    good.write_text("<scene><a/></scene>")
+    assert parse_xml(good).tag == "scene"
+    lat, lon = np.array([40.0, 41.0, 40.5]), np.array([-74.0, -73.0, -75.0])
+    np.testing.assert_array_equal(default_origin(lat, lon), [40.5, -74.0, 0.0])
+    np.testing.assert_array_equal(check_origin([90, -180, -5], "x"), [90.0, -180.0, -5.0])
+    assert check_origin((1, 2, 3), "x").dtype == np.float64
+    for bad_origin in ([90.0001, 0, 0], [0, 0, np.nan], [0, 0], [[0, 0, 0], [0, 0, 0]]):
+        with pytest.raises(CityError) as exc:
+            check_origin(bad_origin, "x")
+        assert str(exc.value) == "x: origin_lla must be finite (lat_deg, lon_deg, h_m)"
