@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pyproj
 import pytest
+import shapely
 from shapely import box
 
 from hapsplan.city import CityError
@@ -256,3 +257,27 @@ def test_the_window_holds_exactly_the_touched_pixels_and_one_more(tmp_path, boun
     # the first node is the window's north-west pixel: its elevation names its row and column
     col, row = round((x_first - west) / RES - 0.5), round((north - y_first) / RES - 0.5)
     assert t.vertices_enu_m[0, 2] + ORIGIN[2] == pytest.approx(row + 100.0 * col, abs=0.01)
+
+
+def test_only_terrain_nodes_inside_a_footprint_lower_its_base():
+    # the plane z = 10 + 0.1 x, one node at (0, 0) sunk 4 m, on a 10 m grid from -20 to 20
+    xs = np.arange(-20.0, 21.0, 10.0)
+    gx, gy = np.meshgrid(xs, xs)
+    z = 10.0 + 0.1 * gx
+    z[2, 2] -= 4.0
+    v = np.column_stack([gx.ravel(), gy.ravel(), z.ravel()])
+    idx = np.arange(25).reshape(5, 5)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    f = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
+    terrain = TerrainMesh(v, f, ORIGIN, "plane")
+    ground = GroundModel(v, f, np.ones(len(f), bool))
+    # a triangle whose bounding box holds the sunken node but which does not (x + y >= 1)
+    tri = shapely.Polygon([(-5, 6), (6, 6), (6, -5)])
+    # a footprint half beyond the terrain's east edge (x = 20): its western half stands on it
+    half = box(15, 5, 25, 8)
+    base = footprint_base_m([tri, half], ground, terrain)
+    # its corners by hand: (-5, 6) 9.5, (6, 6) on the diagonal from the sunken node (6 m)
+    # to (10, 10) (11 m): 9.0, (6, -5) 10.6; no terrain node lies inside it
+    assert base[0] == pytest.approx(9.0, abs=1e-9)
+    assert base[1] == pytest.approx(10.0 + 0.1 * 15, abs=1e-12)
