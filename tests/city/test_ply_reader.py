@@ -214,3 +214,16 @@ def test_load_mesh_report_source_axes_and_sentences(tmp_path):
     with pytest.raises(CityError) as exc:
         load_mesh(path, [40.0, np.inf, 0.0])
     assert str(exc.value) == f"city file {path}: origin_lla must be finite (lat_deg, lon_deg, h_m)"
+
+
+@pytest.mark.parametrize("shift,fast", [(0, True), (1, False)])
+def test_end_header_must_end_within_the_first_64_kib(tmp_path, shift, fast):
+    """``end_header`` ending at byte 65,536 is found; one byte later it is not."""
+    head = "\n".join(["ply", "format binary_little_endian 1.0"]) + "\n"
+    rest = "\n".join(_simple()[1:]) + "\n"
+    pad = 65536 - len("end_header") - len(head) - len(rest) - len("comment \n") + shift
+    text = head + "comment " + "x" * pad + "\n" + rest + "end_header\n"
+    path = tmp_path / "edge.ply"
+    path.write_bytes(text.encode() + _VBODY + _FBODY)
+    assert path.read_bytes().find(b"end_header") + len("end_header") == 65536 + shift
+    assert (read_binary_ply(path) is not None) is fast
