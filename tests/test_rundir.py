@@ -51,6 +51,18 @@ def test_atomic_write_makes_the_folder_and_honours_the_umask(tmp_path):
     assert target.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
+def test_atomic_write_flushes_file_and_folder_unless_asked_not_to(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(rundir.os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
+    rundir.atomic_write_text(tmp_path / "a.csv", "x\n")
+    assert len(synced) == 2  # the file, then its folder entry
+    synced.clear()
+    rundir.atomic_write_text(tmp_path / "a.csv", "y\n", durable=False)
+    assert synced == [] and (tmp_path / "a.csv").read_text() == "y\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]  # renamed, no temporary left
+
+
 def test_stale_temporaries_go_and_targets_stay(tmp_path):
     (tmp_path / "summary.json").write_text("{}")
     (tmp_path / ".summary.json.abc123.tmp").write_text("half")

@@ -136,9 +136,9 @@ def test_interrupt_then_resume_gives_the_uninterrupted_result(tmp_path, referenc
 def test_checkpoints_by_time_and_on_ctrl_c_resume_to_the_uninterrupted_result(
     tmp_path, reference, monkeypatch
 ):
-    """With ``checkpoint_interval_s`` the checkpoint is written at the start, then only once
-    that much time has passed, after the last generation and on Ctrl-C; resuming from such a
-    checkpoint gives the uninterrupted run exactly."""
+    """With ``checkpoint_interval_s`` the checkpoint is written once that much time has
+    passed since the optimisation started or the last one, after the last generation and on
+    Ctrl-C; resuming from such a checkpoint gives the uninterrupted run exactly."""
     from hapsplan import optimize, runner
 
     clock = {"t": 0.0}  # every generation takes 1 s on this clock
@@ -161,7 +161,7 @@ def test_checkpoints_by_time_and_on_ctrl_c_resume_to_the_uninterrupted_result(
     monkeypatch.setattr(rundir.os, "replace", replace)
     by_time = small_config(output={"checkpoint_interval_s": 2.5})
     run_experiment(by_time, tmp_path / "whole")
-    assert saved == [0, 3, 6]  # t = 0, 3 (>= 2.5 after 0) and the last generation
+    assert saved == [3, 6]  # t = 3 (>= 2.5 after the start at 0) and the last generation
     assert comparable(read_summary(tmp_path / "whole")) == comparable(read_summary(reference))
 
     saved.clear()
@@ -173,14 +173,31 @@ def test_checkpoints_by_time_and_on_ctrl_c_resume_to_the_uninterrupted_result(
     run_dir = tmp_path / "run"
     with pytest.raises(RunInterrupted) as info:
         run_experiment(by_time, run_dir, on_generation=ctrl_c)
-    assert saved == [0, 3, 5]  # Ctrl-C writes the last complete generation
+    assert saved == [3, 5]  # Ctrl-C writes the last complete generation
     assert info.value.generation == 5 == checkpoint_generation(run_dir)
     summary = run_experiment(None, run_dir, resume=True)
-    assert saved == [0, 3, 5, 6]
+    assert saved == [3, 5, 6]
     assert comparable(written(summary)) == comparable(read_summary(reference))
     assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
     ref_state = json.loads((reference / CHECKPOINT).read_text())["state"]
     assert json.loads((run_dir / CHECKPOINT).read_text())["state"] == ref_state
+
+
+def test_ctrl_c_before_the_first_checkpoint_writes_one_and_resumes_exactly(tmp_path, reference):
+    # the default interval (seconds) is far longer than this run's first generations
+    config = small_config(output={"checkpoint_interval_s": 3600.0})
+
+    def ctrl_c(state):
+        if state.generation == 2:
+            raise KeyboardInterrupt
+
+    run_dir = tmp_path / "run"
+    with pytest.raises(RunInterrupted) as info:
+        run_experiment(config, run_dir, on_generation=ctrl_c)
+    assert info.value.generation == 2 == checkpoint_generation(run_dir)
+    summary = run_experiment(None, run_dir, resume=True)
+    assert comparable(written(summary)) == comparable(read_summary(reference))
+    assert (run_dir / HISTORY).read_text() == (reference / HISTORY).read_text()
 
 
 def test_checkpoint_keeps_infinite_and_nan_values_exactly(tmp_path):

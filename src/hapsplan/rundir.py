@@ -102,7 +102,7 @@ _HISTORY_PREFIX = "lowest_mean_crlb_m_count_"
 
 
 # =========================================================================== atomic writes
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None:
     """Write ``data`` to ``path`` atomically.
 
     The data go to a temporary file in the same folder, are flushed to disk, and the file
@@ -119,6 +119,11 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         Target file; its folder is created if needed.
     data : bytes
         Contents.
+    durable : bool
+        Flush the file and its folder entry to disk (two ``fsync`` calls). ``False`` keeps
+        the atomic rename, so a killed process still leaves the old file or the new one,
+        but an operating-system crash may lose the new one: for files that are refreshed
+        for watching and can be rebuilt, such as ``history.csv`` during a run.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -128,17 +133,19 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
-def atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: Path, text: str, *, durable: bool = True) -> None:
     """Write ``text`` as UTF-8 (no newline translation) with :func:`atomic_write_bytes`."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+    atomic_write_bytes(path, text.encode("utf-8"), durable=durable)
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -222,8 +222,11 @@ def run_experiment(
     saved_generation = [-1]  # the generation checkpoint.json holds
 
     def checkpoint(st, *, force: bool = False) -> None:
-        # By time: a checkpoint costs a json dump of the state and an fsync, so it is written
-        # at most every checkpoint_interval_s (the first, the last and on Ctrl-C always).
+        # By time: a checkpoint costs a json dump of the state and two fsyncs, so it is
+        # written once checkpoint_interval_s has passed since the optimisation started or the
+        # last one was written, and always after the last generation and on Ctrl-C (a
+        # process killed within the first interval leaves nothing to resume: under
+        # checkpoint_interval_s of work).
         # The state goes to json as is: floats round-trip exactly and inf/nan become
         # Infinity/NaN. json_ready would turn them into null, which does not read back.
         t = time.perf_counter()
@@ -239,23 +242,22 @@ def run_experiment(
         atomic_write_text(run_dir / CHECKPOINT, json.dumps(payload))
         saved_generation[0] = st.generation
         last_checkpoint[0] = time.perf_counter()
-        # history.csv is for watching a run: refreshed at most every HISTORY_REFRESH_S
-        # (and always at the end or on Ctrl-C); the checkpoint holds the history anyway
+        # history.csv is for watching a run: refreshed at most every HISTORY_REFRESH_S and
+        # not flushed to disk (the checkpoint holds the history anyway); the last one, at
+        # the end or on Ctrl-C, is written and flushed like every result file
         if t - last_history[0] >= HISTORY_REFRESH_S:
-            write_history(st)
+            write_history(st, durable=False)
             last_history[0] = t
         spent["checkpoints"] += time.perf_counter() - t
 
-    def write_history(st) -> None:
-        atomic_write_text(run_dir / HISTORY, history_csv_text(st.history, settings.count_max))
+    def write_history(st, durable: bool = True) -> None:
+        text = history_csv_text(st.history, settings.count_max)
+        atomic_write_text(run_dir / HISTORY, text, durable=durable)
 
     last_history = [-float("inf")]
 
-    if resume:
-        saved_generation[0] = state.generation
-        last_checkpoint[0] = time.perf_counter()
-    else:
-        checkpoint(state, force=True)
+    saved_generation[0] = state.generation if resume else -1
+    last_checkpoint[0] = time.perf_counter()
     in_checkpoint = [False]  # Ctrl-C while a checkpoint is written keeps the previous one
     try:
         while state.generation < settings.generations:
@@ -304,7 +306,8 @@ def run_experiment(
     except KeyboardInterrupt:
         # ``state`` is the last complete generation (a step returns a new state and leaves
         # the old one as it was); it is written unless Ctrl-C came while writing a checkpoint
-        if not in_checkpoint[0] and state.generation > saved_generation[0]:
+        first = not (run_dir / CHECKPOINT).exists()  # Ctrl-C within the first interval
+        if first or (not in_checkpoint[0] and state.generation > saved_generation[0]):
             checkpoint(state, force=True)
         saved = json.loads((run_dir / CHECKPOINT).read_text(encoding="utf-8"))
         write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
