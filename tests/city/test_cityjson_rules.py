@@ -304,3 +304,45 @@ def test_crs_and_area_refusals(tmp_path):
     with pytest.raises(CityError) as exc:
         load_cityjson(path)
     assert str(exc.value).startswith(f"city file {path} is not valid JSON (")
+
+
+def test_lod_values_junk_surfaces_and_parents_outside_the_file(tmp_path):
+    doc = Doc()
+    a = doc.box(X0, Y0, X0 + 10, Y0 + 10, 0, 5)
+    b = doc.box(X0 + 20, Y0, X0 + 30, Y0 + 10, 0, 5)
+    c = doc.box(X0 + 40, Y0, X0 + 50, Y0 + 10, 0, 5)
+    doc.add("nolod", "Building", [{"type": "Solid", "boundaries": [[[f] for f in a]]}])
+    doc.add("badlod", "Building", [{"type": "Solid", "lod": "x", "boundaries": [[[f] for f in a]]}])
+    junk = [5, [], [[c[0][0], c[0][1], c[0][2]]], "x"]
+    doc.add("J", "Building", [{"type": "MultiSurface", "lod": 1, "boundaries": junk}])
+    doc.add("K1", "BuildingPart", [solid(b)], parents=["gone"])
+    doc.add("K2", "BuildingPart", [solid(b)], parents=["gone"])
+    doc.add("P", "Building", [solid(b)], parents=["L1"])
+    doc.add("L1", "Building", [solid(b)], parents=["L2"])
+    doc.add("L2", "Building", [solid(b)], parents=["L1"])
+    scene = load_cityjson(doc.write(tmp_path / "j.json"))
+    rep = scene.load_report
+    assert rep.skipped == {"no LoD1/LoD2 geometry": 2}  # no lod, and a lod that is no number
+    # roots: J; K1 and K2 each their own (their parent is not in the file); P and L1 end at
+    # L2, where the walk meets L1 again, and L2 at L1: five
+    assert rep.loaded == 5
+    assert len(scene.faces) == 1 + 12 * 5
+
+
+def test_the_content_sniff_reads_the_first_4_kib_only(tmp_path):
+    from hapsplan.city import is_cityjson
+
+    assert not is_cityjson(tmp_path / "none.json")
+    tag = '"type": "CityJSON"'
+    for pad, found in ((4096 - len(tag) - 1, True), (4096 - len(tag), False)):
+        path = tmp_path / f"p{pad}.json"
+        path.write_text("{" + " " * pad + tag + "}")
+        assert path.read_bytes().find(tag.encode()) + len(tag) == 4096 + (not found)
+        assert is_cityjson(path) is found
+    # a two-byte character cut by the 4 KiB boundary, and bytes that are no UTF-8 at all
+    cut = tmp_path / "cut.json"
+    cut.write_bytes(("{" + tag + ', "x": "' + " " * (4096 - 30 - len(tag)) + "é" * 20).encode())
+    assert is_cityjson(cut)
+    latin = tmp_path / "latin.json"
+    latin.write_bytes(b'{"name": "Caf\xe9", ' + tag.encode() + b"}")
+    assert is_cityjson(latin)

@@ -181,8 +181,11 @@ def test_the_highest_ground_under_a_point_and_roofs_above_it():
     above = g.building_above([[25.0, 25.0, 1.0], [25.0, 25.0, 31.0], [0.0, 0.0, 1.0]])
     np.testing.assert_array_equal(above, [True, False, False])
     assert g.building_above(np.zeros((0, 3))).shape == (0,)
+    one = g.building_above([25.0, 25.0, 1.0])
+    assert one.dtype == bool and one.tolist() == [True]
     bare = GroundModel(low, f, [True, True])
-    np.testing.assert_array_equal(bare.building_above([[0.0, 0.0, -1.0]]), [False])
+    none = bare.building_above([[0.0, 0.0, -1.0]])
+    assert none.dtype == bool and none.tolist() == [False]
 
 
 def test_ground_triangles_are_named_or_flat_and_low():
