@@ -284,3 +284,14 @@ def test_only_terrain_nodes_inside_a_footprint_lower_its_base():
     # to (10, 10) (11 m): 9.0, (6, -5) 10.6; no terrain node lies inside it
     assert base[0] == pytest.approx(9.0, abs=1e-9)
     assert base[1] == pytest.approx(10.0 + 0.1 * 15, abs=1e-12)
+
+
+def test_one_point_over_one_ground_triangle():
+    v = np.array([[0.0, 0.0, 1.0], [10.0, 0.0, 2.0], [0.0, 10.0, 3.0]])
+    g = GroundModel(v, [[0, 1, 2]], [True])
+    # the plane through the three corners: z = 1 + 0.1 x + 0.2 y
+    np.testing.assert_allclose(g.ground_height_m([2.0, 3.0]), [1.0 + 0.2 + 0.6], atol=1e-12)
+    np.testing.assert_allclose(g.ground_height_m([[2.0, 3.0], [1.0, 1.0]]), [1.8, 1.3], atol=1e-12)
+    assert g.top_m == 13.0
+    empty = GroundModel(np.zeros((0, 3)), np.zeros((0, 3), int), np.zeros(0, bool))
+    assert empty.top_m == 0.0 and not empty.has_ground
