@@ -295,3 +295,11 @@ def test_one_point_over_one_ground_triangle():
     assert g.top_m == 13.0
     empty = GroundModel(np.zeros((0, 3)), np.zeros((0, 3), int), np.zeros(0, bool))
     assert empty.top_m == 0.0 and not empty.has_ground
+
+
+@pytest.mark.parametrize("slope_deg,flat", [(9.5, True), (10.5, False)])
+def test_one_ground_triangle_either_side_of_the_10_degree_limit(slope_deg, flat):
+    s = math.tan(math.radians(slope_deg))
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, s], [0.0, 1.0, 0.0]])
+    got = ground_faces(v, np.array([[0, 1, 2]]), np.array([False]))
+    assert got.tolist() == [flat]
