@@ -92,3 +92,11 @@ def test_the_triangle_limit():
     notes = []
     assert mesh_footprints(v2, f2, np.zeros(n + 1, bool), notes)[0] == ()
     assert notes == ["no footprints derived: 100001 triangles exceed 100000"]
+
+
+@pytest.mark.parametrize("slope_deg,footprints", [(9.5, 0), (10.5, 1)])
+def test_a_low_plate_either_side_of_the_10_degree_limit(slope_deg, footprints):
+    s = 5 * np.tan(np.radians(slope_deg))
+    plate = np.array([[0, 0, 0], [5, 0, s], [0, 5, 0]], float)
+    v, f = _merge(_ground(), (plate, np.array([[0, 1, 2]])))
+    assert len(mesh_footprints(v, f, np.zeros(len(f), bool), [])[0]) == footprints
