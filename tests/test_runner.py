@@ -532,6 +532,21 @@ def test_multi_epoch_run_reports_each_epoch_and_plots_them(tmp_path, aggregate):
             assert (tmp_path / "run" / f"{stem}.pdf").stat().st_size > 0
 
 
+def test_a_refused_scenario_ends_the_figure_workers_started_before_it(tmp_path):
+    """The figure worker starts before the scenario is built; when the scenario refuses
+    its inputs the error reaches the caller, nothing is written and no worker is left."""
+    import multiprocessing
+
+    def refuse(config):
+        raise ValueError("no such receivers")
+
+    config = small_config(output={"figures": True, "report": True})
+    with pytest.raises(ValueError, match="no such receivers"):
+        run_experiment(config, tmp_path / "run", scenario_factory=refuse, figure_processes=1)
+    assert not (tmp_path / "run").exists()
+    assert multiprocessing.active_children() == []
+
+
 @pytest.mark.parametrize("figure_processes", [0, 1])
 def test_the_answer_comes_before_any_figure_report_or_plan_file(
     tmp_path, monkeypatch, figure_processes

@@ -143,11 +143,12 @@ def run_experiment(
         report and plan files (the command line prints the result line there).
     figure_processes : int, optional
         Worker processes that draw the figures (:mod:`hapsplan.report.workers`), started
-        with the optimisation at the lowest CPU priority so that their start-up runs on
-        what it leaves idle (if none has finished its imports when the figures are due,
-        they are drawn in this process); 0 draws them in this process; default: one with
-        two or three CPUs, one per CPU (at most 4) with more, none with one CPU or inside a
-        daemonic process (a sweep's pool worker); see
+        before the scenario at the lowest CPU priority so that their start-up runs on what
+        the scenario and the optimisation leave idle; the figures are shared between them
+        and this process (which draws them all while no worker is ready, see
+        :class:`hapsplan.report.workers.FigureShare`); 0 draws them in this process;
+        default: one with two or three CPUs, one per CPU (at most 4) with more, none with
+        one CPU or inside a daemonic process (a sweep's pool worker); see
         :func:`hapsplan.report.workers.default_figure_workers`.
 
     Returns
@@ -186,20 +187,26 @@ def run_experiment(
             raise ValueError(f"{run_dir} already holds a run; choose another --out or use --resume")
         config = _absolute_paths(config)
         elapsed_before = 0.0
-    t0 = time.perf_counter()
-    # the scenario first: an input it refuses (a bad receiver file, city or orbit file)
-    # ends the run before anything is written
-    scenario = (scenario_factory or Scenario.from_config)(config)
-    satellite_only = scenario.satellite_only_crlb_m
-    t_scenario = time.perf_counter() - t0
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
     workers = None
     if config.output.figures or config.output.report:
         from hapsplan.report.workers import start_figure_workers
 
-        # started now, from config.toml: their imports and scenario overlap the optimisation
-        workers = start_figure_workers(run_dir, figure_processes)
+        # started first, from the configuration itself: their start-up (imports, their own
+        # scenario, the early figure) overlaps this process's scenario and optimisation
+        workers = start_figure_workers(run_dir, figure_processes, config)
+    try:
+        t0 = time.perf_counter()
+        # the scenario first: an input it refuses (a bad receiver file, city or orbit file)
+        # ends the run before anything is written
+        scenario = (scenario_factory or Scenario.from_config)(config)
+        satellite_only = scenario.satellite_only_crlb_m
+        t_scenario = time.perf_counter() - t0
+        run_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
+    except BaseException:
+        if workers is not None:
+            workers.close()  # asked for no figure: ended at once
+        raise
 
     settings = OptimizerSettings.from_config(config)
     spent = {"evaluation": 0.0, "checkpoints": 0.0}  # parts of the optimisation time [s]
@@ -292,15 +299,25 @@ def run_experiment(
             on_summary(summary)  # the answer first; the files below only draw and export it
         # the output modules (the report's libraries; shapely and simplekml) are imported
         # once the answer is written, and the report's only when it is drawn
+        from hapsplan import export
+
+        def plan_files() -> None:
+            export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
+
         if config.output.figures or config.output.report:
             from hapsplan import report
 
+            # the plan files are written while a worker draws (before this process draws)
             report.write_all(
-                run_dir, scenario=scenario, summary=summary, config=config, workers=workers
+                run_dir,
+                scenario=scenario,
+                summary=summary,
+                config=config,
+                workers=workers,
+                meanwhile=plan_files,
             )
-        from hapsplan import export
-
-        export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
+        else:
+            plan_files()
         summary["timing_s"]["outputs"] = time.perf_counter() - t0
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
     except KeyboardInterrupt:

@@ -110,16 +110,21 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
 def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draws_them(
     run, tmp_path
 ):
-    """Workers still starting up when the optimisation ends (no idle CPU for them) are
-    ended at once, and the figures are drawn in the run's process: the same files."""
+    """Workers that get no CPU while the figures are due (stopped here, as on a busy
+    machine) take none of them: the run's process draws them all, the same files, and the
+    workers are ended at once, not waited for."""
+    import signal
+
     from hapsplan.report.workers import FigureWorkers
 
     for name in ("config.toml", "history.csv", "summary.json"):
         (tmp_path / name).write_bytes((run.dir / name).read_bytes())
     workers = FigureWorkers(tmp_path, 1)
+    processes = list(workers._pool._processes.values())
     try:
         assert not workers.ready()  # its imports alone take longer than this
-        processes = list(workers._pool._processes.values())
+        for process in processes:
+            os.kill(process.pid, signal.SIGSTOP)
         written = report.write_all(
             tmp_path,
             scenario=run.scenario,
@@ -128,12 +133,42 @@ def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draw
             workers=workers,
         )
     finally:
+        for process in processes:
+            os.kill(process.pid, signal.SIGCONT)
         workers.close()
     assert [p.name for p in written] == [p.name for p in run.written]
     for path in written:  # drawn from the synthetic scenario, as in the run's own folder
         if path.suffix == ".png":
             assert path.read_bytes() == (run.dir / path.name).read_bytes()
     assert processes and not any(p.is_alive() for p in processes)
+
+
+def test_a_ready_worker_and_the_run_share_the_figures(run, tmp_path):
+    """A ready worker takes the figures from the front of the list (its early receivers
+    map first), the run's process from the back, each figure once; the worker's files are
+    those the run's process draws from the same summary and history (pixel-identical)."""
+    from hapsplan.report.workers import FigureWorkers
+
+    for name in ("config.toml", "history.csv", "summary.json"):
+        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    stems = report.figure_stems(run.summary, run.history)
+    with FigureWorkers(tmp_path, 1) as workers:
+        workers._early["fig_receivers_map"].result(timeout=120)  # the worker is ready
+        share = workers.share(stems, ("png",), True)
+        mine = []
+        while (stem := share.take()) is not None:
+            mine.append(stem)
+        theirs = share.wait()
+    assert mine and mine == stems[::-1][: len(mine)]  # from the back
+    assert list(theirs) == stems[: len(theirs)]  # from the front
+    assert stems[:2] == ["fig_receivers_map", "fig_count_over_generations"]
+    assert len(theirs) >= 2 and len(mine) + len(theirs) == len(stems)
+    for stem, (paths, png) in theirs.items():
+        assert paths == [str(tmp_path / f"{stem}.png")]
+        assert png == (tmp_path / f"{stem}.png").read_bytes()
+        if stem in report.SCENARIO_FREE_FIGURES:  # the run fixture's scenario is synthetic
+            assert png == (run.dir / f"{stem}.png").read_bytes()
+    assert not any((tmp_path / f"{stem}.png").exists() for stem in mine)
 
 
 def test_workers_closed_before_any_figure_is_asked_for_are_ended_at_once(run, tmp_path):

@@ -27,7 +27,7 @@ The run files are read and written through :mod:`hapsplan.rundir`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -301,6 +301,7 @@ def write_all(
     summary: Mapping[str, Any],
     config: RunConfig | None = None,
     workers: FigureWorkers | None = None,
+    meanwhile: Callable[[], Any] | None = None,
 ) -> list[Path]:
     """Write every figure (``[output] formats``: PNG 200 dpi, PDF), the report and 3D view.
 
@@ -321,9 +322,13 @@ def write_all(
         outputs, PNG figures, the Wall Street ROI.
     workers : FigureWorkers, optional
         Worker processes for this run folder (:func:`hapsplan.report.workers.
-        start_figure_workers`): each figure is drawn by one of them from the folder's
-        files while this process writes the 3D view, provided one of them is ready (else
-        they are stopped); default: every figure drawn here.
+        start_figure_workers`): the figures are shared between them and this process
+        (:class:`~hapsplan.report.workers.FigureShare`): a ready worker draws them from the
+        front, from the folder's files, while this process writes the 3D view, calls
+        ``meanwhile`` and then draws them from the back; default: every figure drawn here.
+    meanwhile : callable, optional
+        Called once the 3D view is written and before this process draws a figure (the
+        run writes its plan files there, while a worker draws).
 
     Returns
     -------
@@ -343,37 +348,33 @@ def write_all(
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
     formats = ("png",) if config is None else tuple(config.output.formats)
-    if workers is not None and not workers.ready():
-        # no worker has its imports yet (a busy machine left it no idle CPU while the
-        # optimisation ran): waiting for it would be slower than drawing here
-        workers.close(terminate=True)
-        workers = None
+    stems = figure_stems(summary, history, simulation)
+    drawn: dict[str, tuple[list[Path], bytes]] = {}
+    share = None
     if workers is not None:
         # the workers read the run folder: summary.json and history.csv are written by now
-        stems = figure_stems(summary, history, simulation)
-        futures = workers.render(stems, formats, bool(want_figures))
-        view3d = (
-            write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
-            if want_report
-            else None
+        share = workers.share(stems, formats, bool(want_figures))
+    # what needs no figure first, while a ready worker draws
+    view3d = (
+        write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
+        if want_report
+        else None
+    )
+    if meanwhile is not None:
+        meanwhile()
+    while (stem := share.take() if share is not None else _pop(stems, drawn)) is not None:
+        fig = build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation)
+        if want_figures:
+            drawn[stem] = write_figure(fig, run_dir / stem, formats)
+        else:
+            drawn[stem] = ([], render_figure(fig, "png"))
+    if share is not None:
+        drawn.update(
+            {s: ([Path(p) for p in paths], png) for s, (paths, png) in share.wait().items()}
         )
-        for stem in stems:
-            paths, pngs[stem] = futures[stem].result()
-            written += [Path(p) for p in paths]
-    else:
-        figures = build_figures(scenario, summary, history, roi_lla=roi, simulation=simulation)
-        for stem, fig in figures.items():
-            if want_figures:
-                paths, png = write_figure(fig, run_dir / stem, formats)
-                written += paths
-            else:
-                png = render_figure(fig, "png")
-            pngs[stem] = png
-        view3d = (
-            write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
-            if want_report
-            else None
-        )
+    for stem in stems:
+        paths, pngs[stem] = drawn[stem]
+        written += paths
     if want_report:
         written.append(view3d)
         written.append(
@@ -387,6 +388,12 @@ def write_all(
             )
         )
     return written
+
+
+def _pop(stems: list[str], drawn: Mapping[str, Any]) -> str | None:
+    """The first of ``stems`` not in ``drawn`` (the figures drawn without workers, in
+    report order), or ``None``."""
+    return next((s for s in stems if s not in drawn), None)
 
 
 def regenerate(run_dir: str | Path) -> list[Path]:

@@ -2,23 +2,26 @@
 
 A run's figures are independent of each other, and drawing one is single-threaded Python
 (matplotlib), so they are spread over worker processes: each worker renders one figure at
-a time from what the run folder holds (``config.toml``, ``summary.json``, ``history.csv``,
-``simulate.json``), writes its files atomically and returns the PNG for the report.
+a time from what the run folder holds (``summary.json``, ``history.csv``,
+``simulate.json``) and the run's configuration, writes its files atomically and returns
+the PNG for the report.
 
 The workers are started with the ``spawn`` context, never by forking the running process
-(its Embree scene and threads do not survive a fork). They are started before the
-optimisation (:func:`start_figure_workers` right after ``config.toml`` is written) at the
-lowest CPU priority (nice 19), so that their start-up (matplotlib's imports, the scenario
-rebuilt from ``config.toml``) runs on what the optimisation leaves idle and never slows
-it. The one figure that does not depend on the result, the receivers map, is drawn then
-too (:data:`EARLY_FIGURES`), with the font lookups of a first figure; its files are
-written only when the run asks for its figures, after ``summary.json``.
+(its Embree scene and threads do not survive a fork). They are started first, before the
+run builds its scenario (:func:`start_figure_workers`, given the configuration itself), at
+the lowest CPU priority (nice 19), so that their start-up (matplotlib's imports, their own
+scenario built from the configuration) runs on what the scenario build and the
+optimisation leave idle and never slows them. The one figure that does not depend on the
+result, the receivers map, is drawn then too (:data:`EARLY_FIGURES`), with the font
+lookups of a first figure; its files are written only when the run asks for its figures,
+after ``summary.json``.
 
-When the optimisation ends before the workers are ready (a busy machine leaves them no
-idle CPU), :meth:`FigureWorkers.ready` says so and the run draws its figures itself, as it
-does without workers. With two or three CPUs one worker draws every figure, so that the
-process that ran the optimisation writes the 3D view, the report and the plan files
-meanwhile and never imports matplotlib (``benchmarks/bench_full_run.py`` measures both).
+The figures are then shared (:class:`FigureShare`): a ready worker takes them one at a time
+from the front of the list, while the run's process writes the 3D view and the plan files
+and then takes them from the back, so that they are drawn on two CPUs. Workers not ready
+(a busy machine leaves them no idle CPU) take nothing until they are; the run's process
+draws what they do not take, as it does without workers, and ends them once every figure is
+drawn (``benchmarks/bench_full_run.py`` measures both).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from typing import Any
 __all__ = [
     "EARLY_FIGURES",
     "MIN_CPUS",
+    "FigureShare",
     "FigureWorkers",
     "start_figure_workers",
     "default_figure_workers",
@@ -87,11 +91,12 @@ def default_figure_workers() -> int:
     return 1 if cpus < MANY_CPUS else min(cpus, 4)
 
 
-def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
+def _warm_up(run_dir: str, nice: int, warm: Any, config: Any = None) -> None:
     """Worker start-up: nice value raised to ``nice`` (if lower) and the imports, after which
     the event ``warm`` is set (the worker now draws sooner than the run's process could,
-    which would start with these imports); then the scenario rebuilt from the run's
-    ``config.toml`` with its satellite-only bound. The fonts are looked up by the first
+    which would start with these imports); then the scenario rebuilt from ``config`` (the
+    run's :class:`~hapsplan.config.RunConfig`; ``None``: the run folder's ``config.toml``)
+    with its satellite-only bound. The fonts are looked up by the first
     figure, the early one (:data:`EARLY_FIGURES`) for the first worker to be ready.
 
     Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
@@ -104,6 +109,8 @@ def _warm_up(run_dir: str, nice: int, warm: Any) -> None:
         importlib.import_module(module)
     warm.set()
     _STATE["run_dir"] = run_dir
+    if config is not None:
+        _STATE["config"] = config
     _ = _scenario().satellite_only_crlb_m  # the maps' first need, computed once here
 
 
@@ -113,9 +120,9 @@ def _scenario():
         from hapsplan.config import load_config
         from hapsplan.scenario import Scenario
 
-        config = load_config(Path(_STATE["run_dir"]) / rundir.CONFIG)
-        _STATE["config"] = config
-        _STATE["scenario"] = Scenario.from_config(config)
+        if "config" not in _STATE:
+            _STATE["config"] = load_config(Path(_STATE["run_dir"]) / rundir.CONFIG)
+        _STATE["scenario"] = Scenario.from_config(_STATE["config"])
     return _STATE["scenario"]
 
 
@@ -187,12 +194,16 @@ class FigureWorkers:
     Parameters
     ----------
     run_dir : Path
-        The run folder; its ``config.toml`` must exist when the pool starts.
+        The run folder; it may not exist yet when ``config`` is given.
     n_workers : int
         Number of processes (>= 1).
+    config : RunConfig, optional
+        The run's configuration, from which the workers build their scenario (so that they
+        can start before the run's own scenario is built); default: the run folder's
+        ``config.toml``, which must then exist when the pool starts.
     """
 
-    def __init__(self, run_dir: Path, n_workers: int) -> None:
+    def __init__(self, run_dir: Path, n_workers: int, config: Any = None) -> None:
         from hapsplan.config import load_config
         from hapsplan.rundir import CONFIG
 
@@ -204,7 +215,10 @@ class FigureWorkers:
         self.run_dir = Path(run_dir)
         self.n_workers = int(n_workers)
         #: the formats the early figures are drawn in: PNG and ``[output] formats``
-        formats = load_config(self.run_dir / CONFIG).output.formats
+        if config is None:
+            config = load_config(self.run_dir / CONFIG)
+        self.config = config
+        formats = config.output.formats
         self.early_formats = tuple(dict.fromkeys(("png", *formats)))
         #: the workers' nice value: :data:`WORKER_NICE` above this process's, at most 19
         self.nice = min(19, os.nice(0) + WORKER_NICE) if hasattr(os, "nice") else 0
@@ -213,11 +227,13 @@ class FigureWorkers:
             self.n_workers,
             mp_context=context,
             initializer=_warm_up,
-            initargs=(str(run_dir), self.nice, self._warm),
+            initargs=(str(run_dir), self.nice, self._warm, config),
         )
         self._early: dict[str, Future] = {}
         self._started: list[Future] = []
-        self._rendered = False  # whether render() was called
+        #: futures of the figures the workers write (render() and share()); close() waits
+        #: for these only
+        self._claimed: list[Future] = []
         starter = threading.Thread(target=self._start, name="hapsplan-figure-workers")
         starter.start()
         starter.join()
@@ -249,31 +265,39 @@ class FigureWorkers:
         process from the worker's bytes (when ``write``) once they are there; the others
         are drawn now, from the run folder's files.
         """
-        self._rendered = True
         formats = tuple(formats)
         futures: dict[str, Future] = {}
         for stem in stems:
             early = self._early.get(stem)
             if early is None or not set(formats) <= set(self.early_formats):
                 futures[stem] = self._pool.submit(_render, stem, formats, write)
-                continue
-            futures[stem] = done = Future()
-            early.add_done_callback(
-                lambda f, stem=stem, done=done: _write_early(
-                    f, self.run_dir / stem, formats, write, done
+            else:
+                futures[stem] = done = Future()
+                early.add_done_callback(
+                    lambda f, stem=stem, done=done: _write_early(
+                        f, self.run_dir / stem, formats, write, done
+                    )
                 )
-            )
+            self._claimed.append(futures[stem])
         return futures
+
+    def share(self, stems: Sequence[str], formats: Sequence[str], write: bool) -> FigureShare:
+        """Share the figures ``stems`` between the workers and the calling process
+        (:class:`FigureShare`): each ready worker takes the next one from the front, the
+        caller the next from the back (:meth:`FigureShare.take`)."""
+        return FigureShare(self, stems, formats, write)
 
     def close(self, *, terminate: bool | None = None) -> None:
         """Stop the workers: wait for running tasks and cancel the rest, or, with
         ``terminate``, end the worker processes at once (their results are not needed).
 
-        By default they are ended at once when no figure was asked for (:meth:`render`):
-        a run interrupted or failed before its figures waits for no start-up or early figure.
+        By default they are ended at once when no figure they write is still to come
+        (:meth:`render`, :meth:`share`): a run interrupted or failed before its figures, or
+        one whose process drew them all, waits for no start-up or early figure (drawn into
+        memory only).
         """
         if terminate is None:
-            terminate = not self._rendered
+            terminate = all(f.done() for f in self._claimed)
         if terminate:
             stop = getattr(self._pool, "terminate_workers", None)  # Python >= 3.14
             if stop is not None:
@@ -290,10 +314,97 @@ class FigureWorkers:
         self.close()
 
 
-def start_figure_workers(run_dir: Path, n_workers: int | None = None) -> FigureWorkers | None:
+class FigureShare:
+    """A run's figures shared between its figure workers and its own process.
+
+    The figures are taken one at a time: a worker takes the next from the front of
+    ``stems`` once it is ready (its early figure drawn) and each time it has written one; the
+    run's process takes the next from the back (:meth:`take`) and draws it itself. So the
+    figures are drawn on two CPUs when the worker is ready, and by the run's process alone,
+    as without workers, while it is not (it joins in when it is). An early figure
+    (:data:`EARLY_FIGURES`) is the worker's once drawn, else the run's process's.
+
+    Parameters
+    ----------
+    workers : FigureWorkers
+        The run's workers; ``summary.json`` and ``history.csv`` must be written.
+    stems : sequence of str
+        The figures, in report order.
+    formats : sequence of str
+        The formats to write.
+    write : bool
+        Whether figure files are written (else only the PNG bytes are returned).
+    """
+
+    def __init__(
+        self, workers: FigureWorkers, stems: Sequence[str], formats: Sequence[str], write: bool
+    ) -> None:
+        self._workers = workers
+        self._formats = tuple(formats)
+        self._write = bool(write)
+        self._lock = threading.Lock()
+        self._left = list(stems)  # taken by no one yet
+        self._theirs: dict[str, Future] = {}  # stem -> future of (paths, png), the workers'
+        early_ok = set(self._formats) <= set(workers.early_formats)
+        self._early = {s: f for s, f in workers._early.items() if s in self._left and early_ok}
+        # one chain of figures per worker, each started once a worker is ready: the early
+        # figure's future (done after the first worker's start-up) and the others' start-ups
+        triggers = list(workers._early.values())[:1] + list(workers._started)
+        for trigger in triggers[: workers.n_workers]:
+            trigger.add_done_callback(self._ready)
+
+    def _ready(self, trigger: Future) -> None:
+        if trigger.cancelled() or trigger.exception() is not None:
+            return  # that worker never became ready (stopped, or broken): no chain
+        with self._lock:
+            for stem, early in self._early.items():
+                if early is trigger and stem in self._left:  # the worker's own early figure
+                    self._left.remove(stem)
+                    done = self._theirs[stem] = Future()
+                    self._workers._claimed.append(done)
+                    _write_early(
+                        early, self._workers.run_dir / stem, self._formats, self._write, done
+                    )
+        self._next()
+
+    def _next(self, previous: Future | None = None) -> None:
+        """Give the worker that finished ``previous`` the next figure from the front (a
+        done-callback: never raises)."""
+        if previous is not None and (previous.cancelled() or previous.exception() is not None):
+            return  # the error reaches the caller through wait()
+        with self._lock:
+            stems = [s for s in self._left if s not in self._early]
+            if not stems:
+                return
+            stem = stems[0]
+            try:
+                future = self._workers._pool.submit(_render, stem, self._formats, self._write)
+            except RuntimeError:  # the pool is shut down: the caller draws it
+                return
+            self._left.remove(stem)
+            self._theirs[stem] = future
+            self._workers._claimed.append(future)
+        future.add_done_callback(self._next)
+
+    def take(self) -> str | None:
+        """The next figure for the calling process to draw (from the back), or ``None``
+        when every figure is taken."""
+        with self._lock:
+            return self._left.pop() if self._left else None
+
+    def wait(self) -> dict[str, tuple[list[str], bytes]]:
+        """Wait for the workers' figures: stem -> ``(paths, png_bytes)``."""
+        with self._lock:
+            theirs = dict(self._theirs)
+        return {stem: future.result() for stem, future in theirs.items()}
+
+
+def start_figure_workers(
+    run_dir: Path, n_workers: int | None = None, config: Any = None
+) -> FigureWorkers | None:
     """Start figure workers for ``run_dir`` (:func:`default_figure_workers` by default), or
-    ``None`` where no processes are to be used."""
+    ``None`` where no processes are to be used; ``config``: see :class:`FigureWorkers`."""
     n = default_figure_workers() if n_workers is None else int(n_workers)
     if n < 1:
         return None
-    return FigureWorkers(run_dir, n)
+    return FigureWorkers(run_dir, n, config)
