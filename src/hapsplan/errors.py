@@ -160,7 +160,7 @@ def _log_sum_exp(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """
     a_max = np.max(a, axis=-1, keepdims=True)
     is_max = a == a_max
-    m = np.sum(is_max, axis=-1, keepdims=True, dtype=a.dtype)
+    m = np.sum(is_max, axis=-1, keepdims=True)  # an exact count; promoted where used
     rest = np.sum(np.exp(np.where(is_max, -np.inf, a) - a_max), axis=-1, keepdims=True)
     return (np.log1p(rest / m) + np.log(m) + a_max)[..., 0]
 
