@@ -81,6 +81,9 @@ def test_the_default_unit_applies_to_bare_numbers_only():
         ),
         # step 2: storeys (+ roof storeys) x 3 m
         ({"building:levels": "4"}, (12.0, "levels", [])),
+        ({"building:levels": "1"}, (3.0, "levels", [])),
+        ({"building:levels": "0.5"}, (1.5, "levels", [])),
+        ({"height": "0.5"}, (0.5, "tag", [])),
         ({"building:levels": 2, "roof:levels": 1}, (9.0, "levels", [])),
         ({"building:levels": "2", "roof:levels": ""}, (6.0, "levels", [])),
         ({"building:levels": "2", "roof:levels": "x"}, (6.0, "levels", ["roof:levels"])),
@@ -122,6 +125,12 @@ def test_the_unit_and_the_height_key():
     assert rule.height({"height": "20"}, height_key="h") == (9.0, "assumed", [])
 
 
+def test_short_storeys_and_low_defaults_are_allowed():
+    rule = HeightRule(metres_per_level=0.5, default_height_m=0.5)
+    assert rule.height({"building:levels": "4"}) == (2.0, "levels", [])
+    assert rule.height({}) == (0.5, "assumed", [])
+
+
 def test_a_configured_rule_scales_every_storey_step():
     rule = HeightRule(metres_per_level=4.0, default_height_m=5.0, levels_by_type={"house": 2})
     assert rule.height({"building:levels": "2", "roof:levels": "1"}) == (12.0, "levels", [])
@@ -147,6 +156,8 @@ def test_a_configured_rule_scales_every_storey_step():
         ({"building:min_level": "0"}, "m", 0.0),
         ({"building:min_level": "2 floors"}, "m", 0.0),
         ({"building:min_level": "1.5"}, "m", 4.5),
+        ({"building:min_level": "0.5"}, "m", 1.5),
+        ({"min_height": "0.5", "building:min_level": "2"}, "m", 0.5),
         ({}, "m", 0.0),
     ],
 )
@@ -236,6 +247,11 @@ def test_load_report_lines_by_hand():
         "than 25 %), so the LOS results describe a partly guessed city"
     )
     assert rep.warning(share=0.5) is None
+    most = LoadReport(loaded=1, skipped={"x": 19})  # 95 %
+    assert most.warning(share=0.9) == (
+        "warning: 0 of 20 buildings got an assumed height and 19 were skipped (95 %, more "
+        "than 90 %), so the LOS results describe a partly guessed city"
+    )
     d = rep.to_dict()
     assert list(d["skipped"]) == ["a", "b"]
     assert d == {

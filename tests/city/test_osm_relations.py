@@ -277,3 +277,24 @@ def test_nothing_usable_lists_every_reason_and_a_bad_origin_is_refused(tmp_path)
         f"city file {gpath}: origin_lla must be finite (lat_deg, lon_deg, h_m)"
     )
     assert shapely.get_num_coordinates(load_osm(gpath).footprints_enu_m[0]) == 5
+
+
+def test_members_without_a_role_are_outer_and_node_members_are_ignored(tmp_path):
+    from hapsplan.city import City
+
+    osm = Osm()
+    osm.way(1, _square(0, 0, 3))
+    osm.way(2, _square(1, 1))
+    nid = osm.node(9, 9)
+    osm.ways.append(
+        f'<relation id="10"><member type="way" ref="1"/><member type="way" ref="2" '
+        f'role="inner"/><member type="node" ref="{nid}" role=""/>'
+        '<tag k="type" v="multipolygon"/><tag k="building" v="yes"/></relation>'
+    )
+    path = osm.write(tmp_path / "m.osm")
+    fs = load_osm(path)
+    assert fs.load_report.loaded == 1 and fs.load_report.skipped == {}
+    assert len(fs.footprints_enu_m[0].interiors) == 1
+    city = City.from_osm(path, [LAT0, LON0, 0.0])
+    np.testing.assert_array_equal(city.origin_lla, [LAT0, LON0, 0.0])
+    assert city.footprints_enu_m[0].exterior.coords[0] == pytest.approx((0.0, 0.0), abs=1e-6)
