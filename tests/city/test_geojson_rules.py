@@ -234,7 +234,7 @@ def test_argument_refusals_are_exact_sentences(tmp_path):
 @pytest.mark.parametrize(
     "lon,lat,ok",
     [(-74.0, 90.5, False), (360.5, 40.0, False), (-360.5, 40.0, False), (-74.0, -90.5, False),
-     (-74.0, 89.9, True), (359.9, 40.0, True)],
+     (-74.0, 89.9, True), (359.9, 40.0, True), (-74.0, 90.0, True), (360.0, 40.0, True)],
 )  # fmt: skip
 def test_longitudes_to_360_and_latitudes_to_90_are_accepted(tmp_path, lon, lat, ok):
     """One vertex of the second feature moved to (lon, lat); the first stays near New York."""

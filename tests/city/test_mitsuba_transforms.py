@@ -232,3 +232,12 @@ def test_a_transform_that_overflows_is_refused(tmp_path):
     with pytest.raises(CityError) as exc:
         load_mitsuba(path, ORIGIN)
     assert str(exc.value) == f"city file {path} has non-finite vertex coordinates"
+
+
+def test_the_built_in_rectangle_is_two_triangles_of_the_unit_square_and_no_ground(tmp_path):
+    scene = load_mitsuba(_scene(tmp_path, '<shape type="rectangle" id="panel"/>'), ORIGIN)
+    np.testing.assert_array_equal(scene.faces, [[0, 1, 2], [0, 2, 3]])
+    tri = scene.vertices_enu_m[scene.faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    np.testing.assert_allclose(area, [2.0, 2.0])
+    assert scene.load_report.notes == () and scene.load_report.loaded == 1

@@ -298,3 +298,14 @@ def test_members_without_a_role_are_outer_and_node_members_are_ignored(tmp_path)
     city = City.from_osm(path, [LAT0, LON0, 0.0])
     np.testing.assert_array_equal(city.origin_lla, [LAT0, LON0, 0.0])
     assert city.footprints_enu_m[0].exterior.coords[0] == pytest.approx((0.0, 0.0), abs=1e-6)
+
+
+def test_relations_of_other_types_before_a_building_relation_are_passed_over(tmp_path):
+    osm = Osm()
+    osm.way(1, _square(0, 0, 3))
+    osm.way(2, _square(1, 1))
+    osm.relation(9, [(1, "")], {"type": "route", "route": "bus"})
+    osm.relation(10, [(1, "outer"), (2, "inner")], {"type": "multipolygon", "building": "yes"})
+    fs = load_osm(osm.write(tmp_path / "t.osm"))
+    assert fs.load_report.loaded == 1
+    assert len(fs.footprints_enu_m[0].interiors) == 1

@@ -227,3 +227,15 @@ def test_end_header_must_end_within_the_first_64_kib(tmp_path, shift, fast):
     path.write_bytes(text.encode() + _VBODY + _FBODY)
     assert path.read_bytes().find(b"end_header") + len("end_header") == 65536 + shift
     assert (read_binary_ply(path) is not None) is fast
+
+
+def test_header_details_without_a_format_or_with_odd_bytes(tmp_path):
+    no_format = [line for line in _simple() if not line.startswith("format")]
+    assert read_binary_ply(_write(tmp_path / "nf.ply", no_format, _VBODY + _FBODY)) is None
+    # a comment with a byte that is no ASCII, and a face property whose name starts with n
+    header = [*_simple()[:1], "comment caf\xe9", *_simple()[1:], "property uchar nx"]
+    body = _VBODY + _FBODY + bytes(1)
+    path = tmp_path / "odd.ply"
+    path.write_bytes(("\n".join(["ply", *header, "end_header"]) + "\n").encode("latin-1") + body)
+    v, f = read_binary_ply(path)
+    np.testing.assert_array_equal(f, [[0, 1, 2]])
