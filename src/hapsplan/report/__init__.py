@@ -327,8 +327,8 @@ def write_all(
         front, from the folder's files, while this process writes the 3D view, calls
         ``meanwhile`` and then draws them from the back; default: every figure drawn here.
     meanwhile : callable, optional
-        Called once the 3D view is written and before this process draws a figure (the
-        run writes its plan files there, while a worker draws).
+        Called once the 3D view is written: with ``workers`` before this process draws a
+        figure, while a ready worker draws (the run writes its plan files there).
 
     Returns
     -------
@@ -346,35 +346,44 @@ def write_all(
     simulate_path = run_dir / rundir.SIMULATE
     simulation = rundir.read_summary(simulate_path) if simulate_path.is_file() else None
     written: list[Path] = []
-    pngs: dict[str, bytes] = {}
     formats = ("png",) if config is None else tuple(config.output.formats)
-    stems = figure_stems(summary, history, simulation)
-    drawn: dict[str, tuple[list[Path], bytes]] = {}
-    share = None
-    if workers is not None:
-        # the workers read the run folder: summary.json and history.csv are written by now
-        share = workers.share(stems, formats, bool(want_figures))
-    # what needs no figure first, while a ready worker draws
-    view3d = (
-        write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
-        if want_report
-        else None
-    )
-    if meanwhile is not None:
-        meanwhile()
-    while (stem := share.take() if share is not None else _pop(stems, drawn)) is not None:
-        fig = build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation)
+
+    def draw(stem: str, fig: Figure) -> tuple[list[Path], bytes]:
         if want_figures:
-            drawn[stem] = write_figure(fig, run_dir / stem, formats)
-        else:
-            drawn[stem] = ([], render_figure(fig, "png"))
-    if share is not None:
-        drawn.update(
-            {s: ([Path(p) for p in paths], png) for s, (paths, png) in share.wait().items()}
+            return write_figure(fig, run_dir / stem, formats)
+        return [], render_figure(fig, "png")
+
+    def pages_first() -> Path | None:
+        view3d = (
+            write_view3d(run_dir / rundir.VIEW3D, scenario, summary, roi_lla=roi)
+            if want_report
+            else None
         )
-    for stem in stems:
-        paths, pngs[stem] = drawn[stem]
+        if meanwhile is not None:
+            meanwhile()
+        return view3d
+
+    if workers is None:
+        figures = build_figures(scenario, summary, history, roi_lla=roi, simulation=simulation)
+        drawn = {stem: draw(stem, fig) for stem, fig in figures.items()}
+        view3d = pages_first()
+    else:
+        # the workers read the run folder: summary.json and history.csv are written by now
+        stems = figure_stems(summary, history, simulation)
+        share = workers.share(stems, formats, bool(want_figures))
+        view3d = pages_first()  # what needs no figure first, while a ready worker draws
+        drawn = {}
+        while (stem := share.take()) is not None:
+            drawn[stem] = draw(
+                stem,
+                build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation),
+            )
+        for stem, (paths, png) in share.wait().items():
+            drawn[stem] = ([Path(p) for p in paths], png)
+        drawn = {stem: drawn[stem] for stem in stems}  # report order
+    for paths, _ in drawn.values():
         written += paths
+    pngs = {stem: png for stem, (_, png) in drawn.items()}
     if want_report:
         written.append(view3d)
         written.append(
@@ -388,12 +397,6 @@ def write_all(
             )
         )
     return written
-
-
-def _pop(stems: list[str], drawn: Mapping[str, Any]) -> str | None:
-    """The first of ``stems`` not in ``drawn`` (the figures drawn without workers, in
-    report order), or ``None``."""
-    return next((s for s in stems if s not in drawn), None)
 
 
 def regenerate(run_dir: str | Path) -> list[Path]:
