@@ -341,14 +341,15 @@ def test_resume_of_a_folder_without_a_checkpoint_is_bad_input(tmp_path, capsys):
     assert capsys.readouterr().err == f"hapsplan: {tmp_path} has no {CHECKPOINT} to resume from.\n"
 
 
-#: ``python -m hapsplan`` with each generation slowed by 0.3 s, so that a signal can be sent
-#: mid-run at a chosen generation; everything else is the command line unchanged.
+#: ``python -m hapsplan`` with each generation slowed by 0.3 s and the step after generation
+#: 2 waiting a minute, so that a signal sent once generation 2 is saved finds the run in the
+#: middle of the optimisation however busy the machine is; the rest is the command line.
 SLOW_CLI = (
     "import sys, time\n"
     "from hapsplan import optimize\n"
     "step = optimize.ASDNSGA2.step\n"
     "def slow_step(self, state):\n"
-    "    time.sleep(0.3)\n"
+    "    time.sleep(0.3 if state.generation < 2 else 60.0)\n"
     "    return step(self, state)\n"
     "optimize.ASDNSGA2.step = slow_step\n"
     "from hapsplan.cli import main\n"
