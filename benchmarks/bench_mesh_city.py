@@ -7,8 +7,8 @@ The footprint city is the default Wall Street one (650 extruded footprints, 100 
 receivers).
 
 * objective per ray: one objective call on the same 50 random candidates (counts 1-8, in
-  each scenario's HAPS region), memo emptied, divided by the receiver -> HAPS rays it casts
-  (``City.los_pairs`` counted), best of N, alternately;
+  each scenario's HAPS region), memo and LOS cache emptied, divided by the receiver -> HAPS
+  rays it casts (counted at ``OcclusionEngine.occluded``), best of N, alternately;
 * whole run: ``hapsplan run --seed 1`` (50 x 100, figures off) as fresh processes,
   alternately, best of N.
 
@@ -31,28 +31,36 @@ NO_FIGURES = "[output]\nfigures = false\nreport = false\n"
 
 
 def _per_ray(scenario, repeat: int) -> tuple[float, int]:
-    """Best seconds per cast ray of one objective call on 50 new candidates, and the rays."""
-    city = scenario.city
+    """Best seconds per cast ray of one objective call on 50 new candidates, and the rays.
+
+    Every call starts from an empty objective memo and LOS cache, so that it casts every
+    ray of its visible receiver -> HAPS links; the rays are counted where every Embree query
+    goes (``OcclusionEngine.occluded``).
+    """
     haps, active = random_candidates(scenario.region, 50, 8, seed=0)
     counted = {"rays": 0}
-    los_pairs = type(city).los_pairs
+    engine_cls = type(scenario.city.engine)
+    occluded = engine_cls.occluded
 
-    def counting(self, rx, src):
-        counted["rays"] += len(rx)
-        return los_pairs(self, rx, src)
+    def counting(self, origins, *args, **kwargs):
+        counted["rays"] += len(origins)
+        return occluded(self, origins, *args, **kwargs)
 
     best = float("inf")
-    type(city).los_pairs = counting
+    engine_cls.occluded = counting
     try:
         for k in range(repeat + 1):  # the first call warms the cached geometry
             scenario.__dict__.pop("_objective_memo", None)
+            cache, lock = scenario._los_cache
+            with lock:
+                cache.clear()
             counted["rays"] = 0
             t0 = time.perf_counter()
             scenario.mean_crlb_m(haps, active)
             if k:
                 best = min(best, time.perf_counter() - t0)
     finally:
-        type(city).los_pairs = los_pairs
+        engine_cls.occluded = occluded
     return best / counted["rays"], counted["rays"]
 
 
