@@ -155,3 +155,83 @@ def test_grouped_geodetic_iteration_is_one_call_per_group():
             assert got[..., a:b, :].tobytes() == ref.tobytes()
             own = enu[..., a:b, :] @ region._rot.T
             assert prod[..., a:b, :].tobytes() == own.tobytes()
+
+
+def _random_groups(rng, max_groups, max_size):
+    sizes = rng.integers(1, max_size + 1, int(rng.integers(2, max_groups + 1)))
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    return tuple(zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True))
+
+
+def test_grouped_geodetic_iteration_with_groups_of_different_counts():
+    """Groups over the globe and from the ground to far out: each stops on its own count."""
+    rng = np.random.default_rng(21)
+    counts_differ = 0
+    for _ in range(60):
+        groups = _random_groups(rng, 4, 20)
+        n = groups[-1][1]
+        lla = np.empty((n, 3))
+        for a, b in groups:  # one latitude band and height scale per group
+            lat0 = rng.uniform(-89.0, 89.0)
+            lla[a:b, 0] = np.clip(lat0 + rng.normal(size=b - a), -89.9, 89.9)
+            lla[a:b, 1] = rng.uniform(-180.0, 180.0, b - a)
+            lla[a:b, 2] = 10.0 ** rng.uniform(0.0, 7.5) * rng.random(b - a)
+        ecef = geodesy.lla_to_ecef(lla)
+        got = _ecef_to_lla_groups(ecef, groups)
+        per_group = []
+        for a, b in groups:
+            ref = geodesy.ecef_to_lla(ecef[a:b])
+            assert got[a:b].tobytes() == ref.tobytes()
+            per_group.append(geodesy.ecef_to_lla(ecef)[a:b].tobytes() == ref.tobytes())
+        counts_differ += not all(per_group)  # one call for all would change some group
+    assert counts_differ > 10
+
+
+@pytest.mark.parametrize("center", CENTERS)
+def test_grouped_edge_range_and_refinement_are_one_call_per_group(center):
+    """Edge ranges and edge refinements of groups at altitudes far apart, of any size."""
+    region = HapsRegion(center)
+    rng = np.random.default_rng(33)
+    differ_range = differ_edge = 0
+    for _ in range(25):
+        groups = _random_groups(rng, 3, 12)
+        n = groups[-1][1]
+        az = rng.uniform(0.0, 2.0 * np.pi, n)
+        alt = np.empty(n)
+        for a, b in groups:
+            alt[a:b] = rng.choice([0.0, region.alt_min_m, region.alt_max_m, 3e5, 2e6])
+        got = region._edge_range(az, alt, groups)
+        whole = _edge_range_plain(region, az, alt)
+        for a, b in groups:
+            ref = _edge_range_plain(region, az[a:b], alt[a:b])
+            assert got[a:b].tobytes() == ref.tobytes()
+        differ_range += got.tobytes() != whole.tobytes()
+        # refinement: queries off the edge curves, one altitude per group
+        edge = got[:, None] * region._ray_dir(az)
+        q = edge + rng.normal(size=(n, 3)) * 10.0 ** rng.integers(0, 4, (n, 1))
+        az_q = np.arctan2(q[:, 0], q[:, 1])
+        refined = region._nearest_on_edge(q, az_q, alt, groups)
+        for a, b in groups:
+            ref = _nearest_on_edge_plain(region, q[a:b], az_q[a:b], alt[a])
+            assert refined[a:b].tobytes() == ref.tobytes()
+            differ_edge += (
+                _nearest_on_edge_plain(region, q, az_q, alt)[a:b].tobytes() != ref.tobytes()
+            )
+    assert differ_range > 5 and differ_edge > 5
+
+
+def test_grouped_edge_range_one_point_group_far_out():
+    """A one-point group whose Newton slope must come from a product of its own.
+
+    Found by a search over random batches: at 10,000 km the first steps are large enough that
+    the last bit of the slope of the one-point group (``gemv`` against ``gemm``, see
+    ``_matmul_groups``) reaches the edge range.
+    """
+    region = HapsRegion(np.array([43.25601439239222, -118.48884530860542, 1541.8756071690173]))
+    groups = ((0, 1), (1, 3), (3, 6))
+    az = np.array([4.603902600015508, 2.8542441059605013, 4.808486750612521])
+    az = np.concatenate([az, [1.0596071941332337, 5.892944648595434, 1.474284851031672]])
+    alt = np.array([1e7, 22000.0, 22000.0, 18000.0, 18000.0, 18000.0])
+    got = region._edge_range(az, alt, groups)
+    for a, b in groups:
+        assert got[a:b].tobytes() == _edge_range_plain(region, az[a:b], alt[a:b]).tobytes()

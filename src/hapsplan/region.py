@@ -46,6 +46,7 @@ References
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -78,24 +79,27 @@ _Groups = tuple[tuple[int, int], ...]
 
 def _live(groups: _Groups, live: list[bool]) -> _Groups:
     """The groups still iterating."""
-    return tuple(g for g, on in zip(groups, live, strict=True) if on)
+    return tuple(itertools.compress(groups, live))
 
 
 def _settle(converged: NDArray[np.bool_], groups: _Groups, live: list[bool]) -> bool:
     """Mark the groups whose points have all converged; whether any group still iterates."""
     for k, (a, b) in enumerate(groups):
-        if live[k] and converged[..., a:b].all():
-            live[k] = False
+        live[k] = live[k] and not converged[..., a:b].all()
     return any(live)
 
 
 def _live_mask(n: int, groups: _Groups, live: list[bool]) -> NDArray[np.bool_] | None:
-    """``(n,)`` mask of the points whose group still iterates (None: every point)."""
-    if all(live) and sum(b - a for a, b in groups) == n:
+    """``(n,)`` mask of the points whose group still iterates (None: every group does).
+
+    Points outside every group are meaningless (:func:`_ecef_to_lla_groups`), so while every
+    group iterates they may iterate too.
+    """
+    if all(live):
         return None
-    mask = np.zeros(n, dtype=bool)
-    for (a, b), on in zip(groups, live, strict=True):
-        mask[a:b] = on
+    mask = np.zeros(n, dtype=bool)  # pragma: no mutate (§2.3-1)
+    for k, (a, b) in enumerate(groups):
+        mask[a:b] = live[k]
     return mask
 
 
@@ -126,18 +130,17 @@ def _ecef_to_lla_groups(ecef_m: NDArray[np.float64], groups: _Groups) -> NDArray
     """
     x, y, z0 = ecef_m[..., 0], ecef_m[..., 1], ecef_m[..., 2]
     r2 = x**2 + y**2
-    if z0.size <= _SCALAR_POINTS:
+    if z0.size <= _SCALAR_POINTS:  # pragma: no mutate (§2.3-4)
         z, v = _fixed_point_scalar(r2, z0, groups)
         return _lla_from_fixed_point(x, y, r2, z, v)
     z = z0.copy()
-    v = np.full_like(z, WGS84_A_M)
     live = [True] * len(groups)
-    mask = _live_mask(z.shape[-1], groups, live)
-    for _ in range(40):
+    mask = None  # points whose group still iterates (None: all of them, so v is set at once)
+    for _ in range(40):  # pragma: no mutate (§2.3-3)
         sin_p = z / np.sqrt(r2 + z**2)
         v_next = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sin_p**2)
         z_next = z0 + v_next * WGS84_E2 * sin_p
-        converged = np.abs(z_next - z) < 1e-6
+        converged = np.abs(z_next - z) < 1e-6  # pragma: no mutate (§2.3-3)
         if mask is None:
             z, v = z_next, v_next
         else:
@@ -173,12 +176,12 @@ def _fixed_point_scalar(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The fixed-point iteration of :func:`_ecef_to_lla_groups`, point by point."""
     n = z0.shape[-1]
-    rows = z0.size // n if n else 0
-    r2_f, z0_f = r2.reshape(-1).tolist(), z0.reshape(-1).tolist()
+    rows = math.prod(z0.shape[:-1])
+    r2_f, z0_f = r2.ravel().tolist(), z0.ravel().tolist()
     z_f, v_f = list(z0_f), [WGS84_A_M] * len(z0_f)
     live = [[j * n + i for j in range(rows) for i in range(a, b)] for a, b in groups]
     sqrt, a_m, e2 = math.sqrt, WGS84_A_M, WGS84_E2
-    for _ in range(40):
+    for _ in range(40):  # pragma: no mutate (§2.3-3)
         still = []
         for members in live:
             converged = True
@@ -187,7 +190,8 @@ def _fixed_point_scalar(
                 sin_p = z / sqrt(r2_f[k] + z * z)
                 v = a_m / sqrt(1.0 - e2 * (sin_p * sin_p))
                 z_next = z0_f[k] + v * e2 * sin_p
-                converged = converged and abs(z_next - z) < 1e-6
+                step_ok = abs(z_next - z) < 1e-6  # pragma: no mutate (§2.3-3)
+                converged = converged and step_ok
                 z_f[k], v_f[k] = z_next, v
             if not converged:
                 still.append(members)
@@ -388,24 +392,22 @@ class HapsRegion:
         q: NDArray[np.float64],
         az0_rad: NDArray[np.float64],
         alt_m: float | NDArray[np.float64],
-        groups: _Groups | None = None,
+        groups: _Groups,
     ) -> NDArray[np.float64]:
         """Nearest point to ``q`` of the edge curve ``{theta = theta_min, h = alt_m}``.
 
         Newton iteration over the azimuth with central finite differences of the squared
         distance, started at ``q``'s own azimuth (exact for a rotationally symmetric Earth).
-        ``alt_m`` is one altitude or one per point; with ``groups`` (:data:`_Groups`, ranges
-        of points) each group iterates as in a call of its own.
+        ``alt_m`` is one altitude or one per point; each group of ``groups`` (:data:`_Groups`,
+        ranges of points) iterates as in a call of its own.
         """
         az = np.array(az0_rad, dtype=float)  # pragma: no mutate (§2.3-1)
         delta = 1e-4
-        live = None if groups is None else [True] * len(groups)
+        live = [True] * len(groups)
         mask = None
         for _ in range(6):  # pragma: no mutate (§2.3-3)
             trial = az[None, :] + np.array([-delta, 0.0, delta])[:, None]
-            ranges = self._edge_range(
-                trial, np.full_like(trial, alt_m), None if groups is None else _live(groups, live)
-            )
+            ranges = self._edge_range(trial, np.full_like(trial, alt_m), _live(groups, live))
             pts = ranges[..., None] * self._ray_dir(trial)
             phi = np.sum((pts - q[None, :, :]) ** 2, axis=-1)
             num = phi[2] - phi[0]
@@ -417,13 +419,9 @@ class HapsRegion:
             az_next = az + step
             az = az_next if mask is None else np.where(mask, az_next, az)
             converged = np.abs(step) < 1e-11  # pragma: no mutate (§2.3-3)
-            if groups is None:
-                if converged.all():
-                    break
-            else:
-                if not _settle(converged, groups, live):
-                    break
-                mask = _live_mask(az.shape[-1], groups, live)
+            if not _settle(converged, groups, live):
+                break
+            mask = _live_mask(az.shape[-1], groups, live)
         return self._edge_range(az, np.full_like(az, alt_m), groups)[:, None] * self._ray_dir(az)
 
     def edge_point_enu_m(self, azimuth_deg: ArrayLike, alt_m: ArrayLike) -> NDArray[np.float64]:
@@ -530,25 +528,18 @@ class HapsRegion:
         cand_dist = np.linalg.norm(cand - qb, axis=1)
         competitive = cand_dist < shell_best + 1.0  # pragma: no mutate (§2.3-10)
         # both edges in one call, each as a group of its own (the floats of two calls)
-        picks = [
-            np.flatnonzero((t0 < t_lo) & competitive),  # pragma: no mutate (§2.3-10)
-            np.flatnonzero((t0 > t_hi) & competitive),  # pragma: no mutate (§2.3-10)
-        ]
-        picks = [
-            (i, alt)
-            for i, alt in zip(picks, (self.alt_min_m, self.alt_max_m), strict=True)
-            if i.size
-        ]
+        lower = np.flatnonzero((t0 < t_lo) & competitive)  # pragma: no mutate (§2.3-10)
+        upper = np.flatnonzero((t0 > t_hi) & competitive)  # pragma: no mutate (§2.3-10)
+        edges = ((lower, self.alt_min_m), (upper, self.alt_max_m))
+        picks = [(i, alt) for i, alt in edges if i.size]
         if picks:
             which = np.concatenate([i for i, _ in picks])
             sizes = np.cumsum([0] + [i.size for i, _ in picks])
-            groups = tuple(zip(sizes[:-1].tolist(), sizes[1:].tolist(), strict=True))
+            groups = tuple(itertools.pairwise(sizes.tolist()))
             alt_col = np.concatenate([np.full(i.size, alt) for i, alt in picks])
             refined = self._nearest_on_edge(qb[which], az[which], alt_col, groups)
-            for (i, _), (a, b) in zip(
-                picks, groups, strict=True
-            ):  # lower edge first, as one call each
-                cand[i] = refined[a:b]
+            for k, (a, b) in enumerate(groups):  # lower edge first, as one call each
+                cand[picks[k][0]] = refined[a:b]
         dists = np.stack([shell_dist[:nb], shell_dist[nb:], np.linalg.norm(cand - qb, axis=1)])
         best = np.argmin(dists, axis=0)
         pts = np.stack([shell[:nb], shell[nb:], cand])
