@@ -344,12 +344,15 @@ def test_resume_of_a_folder_without_a_checkpoint_is_bad_input(tmp_path, capsys):
 #: ``python -m hapsplan`` with each generation slowed by 0.3 s and the step after generation
 #: 2 waiting a minute, so that a signal sent once generation 2 is saved finds the run in the
 #: middle of the optimisation however busy the machine is; the rest is the command line.
+#: The wait is in short sleeps: a signal the kernel hands to another thread (Embree's) does
+#: not wake the main thread's sleep, and Python runs the handler only when it wakes.
 SLOW_CLI = (
     "import sys, time\n"
     "from hapsplan import optimize\n"
     "step = optimize.ASDNSGA2.step\n"
     "def slow_step(self, state):\n"
-    "    time.sleep(0.3 if state.generation < 2 else 60.0)\n"
+    "    for _ in range(3 if state.generation < 2 else 600):\n"
+    "        time.sleep(0.1)\n"
     "    return step(self, state)\n"
     "optimize.ASDNSGA2.step = slow_step\n"
     "from hapsplan.cli import main\n"
