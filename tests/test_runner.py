@@ -360,6 +360,13 @@ SLOW_CLI = (
 )
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C as in a terminal's foreground job. A test run started
+    in the background of a non-interactive shell ignores SIGINT, an ignored signal stays
+    ignored across ``exec``, and Python then installs no KeyboardInterrupt handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_wait(run_dir: Path, config: Path, generation: int) -> subprocess.Popen:
     proc = subprocess.Popen(
         [sys.executable, "-c", SLOW_CLI, "run", "--config", str(config), "--out", str(run_dir)]
@@ -367,6 +374,7 @@ def _start_and_wait(run_dir: Path, config: Path, generation: int) -> subprocess.
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_sigint,
     )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -432,6 +440,7 @@ def test_sigint_with_figure_workers_running_is_one_line(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        preexec_fn=_default_sigint,
     )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
