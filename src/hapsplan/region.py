@@ -369,9 +369,8 @@ class HapsRegion:
                 lla = self.to_lla(p)
             else:
                 now = _live(groups, live)
-                lla = _ecef_to_lla_groups(
-                    _matmul_groups(p, self._rot, now) + self._origin_ecef, now
-                )
+                rows = _matmul_groups(p, self._rot, now)  # pragma: no mutate (§2.3-20)
+                lla = _ecef_to_lla_groups(rows + self._origin_ecef, now)
             err = lla[..., 2] - alt_m
             converged = np.abs(err) < _EDGE_TOL_M  # pragma: no mutate (§2.3-3)
             if groups is None:
@@ -516,7 +515,10 @@ class HapsRegion:
         d = self._ray_dir(az)
         t0 = np.sum(qb * d, axis=1)
         alts = np.concatenate([np.full(nb, self.alt_min_m), np.full(nb, self.alt_max_m)])
-        t_edge = self._edge_range(np.concatenate([az, az]), alts, both)
+        # One call for both edges: the edge ranges reach the answer only through the
+        # comparisons below (docs/testing.md §2.3, class 10), so the two altitudes may
+        # iterate together.
+        t_edge = self._edge_range(np.concatenate([az, az]), alts)
         t_lo, t_hi = t_edge[:nb], t_edge[nb:]
         cand = np.clip(t0, t_lo, t_hi)[:, None] * d  # pragma: no mutate (§2.3-10)
         # An edge (corner) point found at q's azimuth is refined over the azimuth: the edge
