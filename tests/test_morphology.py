@@ -468,7 +468,7 @@ def test_a_run_report_draws_the_roi_its_receivers_were_drawn_in(tmp_path, monkey
         seen["roi_lla"] = roi_lla
         raise Drawn
 
-    monkeypatch.setattr(report, "build_figures", capture)
+    monkeypatch.setattr(report.outputs, "build_figures", capture)  # where write_all finds it
     with pytest.raises(Drawn):
         report.write_all(tmp_path, scenario=scenario, summary={}, config=config)
     # The model's interior less the margin, not the Wall Street corridor.

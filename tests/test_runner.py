@@ -560,6 +560,40 @@ def test_a_refused_scenario_ends_the_figure_workers_started_before_it(tmp_path):
     assert multiprocessing.active_children() == []
 
 
+def test_figure_workers_started_by_the_caller_draw_the_run_and_stay_the_callers(tmp_path):
+    """Workers the caller started from the configuration alone (as the command line does,
+    before it imports the run's modules) get the run folder from the run, draw its figures
+    there, and are left running for the caller to close."""
+    from hapsplan.report.workers import start_figure_workers
+
+    config = small_config(output={"figures": True, "report": True})
+    run_dir = tmp_path / "run"
+    workers = start_figure_workers(None, 1, config)
+    try:
+        assert workers.run_dir is None
+        run_experiment(config, run_dir, figure_workers=workers)
+        assert workers.run_dir == run_dir
+        assert workers._pool.submit(int, "7").result(timeout=120) == 7  # not closed
+    finally:
+        workers.close()
+    assert {"fig_receivers_map.png", "fig_crlb_maps.png", "report.html"} <= {
+        p.name for p in run_dir.iterdir()
+    }
+
+
+def test_figure_workers_without_a_run_folder_refuse_figures_until_they_have_one(tmp_path):
+    from hapsplan.report.workers import FigureWorkers
+
+    with pytest.raises(ValueError, match="need the run folder or the configuration"):
+        FigureWorkers(None, 1)
+    config = small_config(output={"figures": True, "report": True})
+    with (
+        FigureWorkers(None, 1, config) as workers,
+        pytest.raises(ValueError, match="before their run folder was set"),
+    ):
+        workers.share(["fig_receivers_map"], ("png",), True)
+
+
 @pytest.mark.parametrize("figure_processes", [0, 1])
 def test_the_answer_comes_before_any_figure_report_or_plan_file(
     tmp_path, monkeypatch, figure_processes

@@ -322,13 +322,34 @@ def _import_run_modules():
     return hapsplan.runner
 
 
+def _start_figure_workers(config: RunConfig | None):
+    """The run's figure workers, started before the run's modules are imported (this process
+    then has one thread and no numpy, so on Linux they are forked in milliseconds:
+    :mod:`hapsplan.report.workers`); ``None`` when the run draws no figure, for a resumed
+    run (its configuration is read by the run) and where no processes are to be used."""
+    if config is None or not (config.output.figures or config.output.report):
+        return None
+    from hapsplan.report.workers import start_figure_workers
+
+    return start_figure_workers(None, None, config)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    # numpy, shapely and Embree: imported when the command runs
-    runner = _import_run_modules()
     if args.resume is not None:
         config, overrides = None, {}
     else:
         config, overrides = _load_run_config(args)
+    workers = _start_figure_workers(config)
+    try:
+        return _run(args, config, overrides, workers)
+    finally:
+        if workers is not None:
+            workers.close()
+
+
+def _run(args: argparse.Namespace, config: RunConfig | None, overrides: dict, workers) -> int:
+    # numpy, shapely and Embree: imported when the command runs
+    runner = _import_run_modules()
     progress = None if args.quiet else _GenerationProgress()
 
     def answer(summary: dict) -> None:
@@ -346,6 +367,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             progress=progress,
             overrides=overrides,
             on_summary=answer,
+            figure_workers=workers,
         )
     except runner.RunInterrupted as exc:
         print(f"hapsplan: {exc}", file=sys.stderr)

@@ -19,8 +19,13 @@ A run folder written by :func:`hapsplan.runner.run_experiment` holds
 This module writes and reads those files; :mod:`hapsplan.runner` and
 :mod:`hapsplan.report` both go through it, so the format lives in one place.
 
-Every file is written atomically (a temporary file in the same folder, flushed to disk, then
-renamed over the target), so an interrupted or killed run never leaves a half-written file.
+Every file is written atomically (a temporary file in the same folder, then renamed over the
+target), so an interrupted or killed run never leaves a half-written file. The run's own
+results (``config.toml``, ``checkpoint.json``, ``history.csv`` at the end, ``summary.json``,
+``simulate.json``) are flushed to disk before the rename; the figures, the two pages and
+the plan files, which ``hapsplan report`` and ``hapsplan export`` rebuild from them, are not
+(``durable=False``: an operating-system crash just after a run may lose them, but never
+leaves them half-written), which spares a run's outputs a dozen ``fsync`` calls.
 ``summary.json`` is strict JSON: non-finite floats (unbounded CRLBs, undefined ratios) are
 written as ``null`` and read back as ``inf`` by :func:`summary_float`.
 """

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,6 +46,9 @@ from hapsplan.rundir import (
     summary_json_text,
 )
 from hapsplan.statistics import receiver_statistics
+
+if TYPE_CHECKING:
+    from hapsplan.report.workers import FigureWorkers
 
 __all__ = [
     "CHECKPOINT",
@@ -113,6 +116,7 @@ def run_experiment(
     scenario_factory: Callable[[RunConfig], Any] | None = None,
     on_summary: Callable[[dict[str, Any]], None] | None = None,
     figure_processes: int | None = None,
+    figure_workers: FigureWorkers | None = None,
 ) -> dict[str, Any]:
     """Run the optimisation a configuration describes and write its results.
 
@@ -150,6 +154,11 @@ def run_experiment(
         default: one with two or three CPUs, one per CPU (at most 4) with more, none with
         one CPU or inside a daemonic process (a sweep's pool worker); see
         :func:`hapsplan.report.workers.default_figure_workers`.
+    figure_workers : FigureWorkers, optional
+        Figure workers the caller has already started from this configuration
+        (:func:`hapsplan.report.workers.start_figure_workers`; the command line starts
+        them before it imports the run's modules), used instead of ``figure_processes``;
+        their run folder is set here, and the caller closes them.
 
     Returns
     -------
@@ -187,13 +196,16 @@ def run_experiment(
             raise ValueError(f"{run_dir} already holds a run; choose another --out or use --resume")
         config = _absolute_paths(config)
         elapsed_before = 0.0
-    workers = None
-    if config.output.figures or config.output.report:
+    workers = own_workers = None
+    if (config.output.figures or config.output.report) and figure_workers is not None:
+        workers = figure_workers
+        workers.run_dir = run_dir
+    elif config.output.figures or config.output.report:
         from hapsplan.report.workers import start_figure_workers
 
         # started first, from the configuration itself: their start-up (imports, their own
         # scenario, the early figure) overlaps this process's scenario and optimisation
-        workers = start_figure_workers(run_dir, figure_processes, config)
+        workers = own_workers = start_figure_workers(run_dir, figure_processes, config)
     try:
         t0 = time.perf_counter()
         # the scenario first: an input it refuses (a bad receiver file, city or orbit file)
@@ -204,8 +216,8 @@ def run_experiment(
         run_dir.mkdir(parents=True, exist_ok=True)
         atomic_write_text(run_dir / CONFIG, to_commented_toml(config))
     except BaseException:
-        if workers is not None:
-            workers.close()  # asked for no figure: ended at once
+        if own_workers is not None:
+            own_workers.close()  # asked for no figure: ended at once
         raise
 
     settings = OptimizerSettings.from_config(config)
@@ -330,8 +342,8 @@ def run_experiment(
         write_history(OptimizerState.from_dict(saved["state"]))  # as far as the checkpoint
         raise RunInterrupted(run_dir, int(saved["state"]["generation"])) from None
     finally:
-        if workers is not None:
-            workers.close()
+        if own_workers is not None:
+            own_workers.close()
     return summary
 
 

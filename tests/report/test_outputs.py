@@ -100,7 +100,7 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
         assert [Path(p).name for p in paths] == ["fig_receivers_map.png", "fig_receivers_map.pdf"]
         assert (tmp_path / "fig_receivers_map.pdf").read_bytes()[:5] == b"%PDF-"
     scenario = Scenario.from_config(config)
-    roi = scenario.provenance.get("roi_lla") or report._roi_of(config)
+    roi = report.run_roi_lla(scenario, config)
     fig = report.build_figure("fig_receivers_map", scenario, {}, None, roi_lla=roi)
     _, here = report.write_figure(fig, tmp_path / "here", ("png",))
     assert png == here == (tmp_path / "fig_receivers_map.png").read_bytes()
@@ -145,8 +145,10 @@ def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draw
 
 def test_a_ready_worker_and_the_run_share_the_figures(run, tmp_path):
     """A ready worker takes the figures from the front of the list (its early receivers
-    map first), the run's process from the back, each figure once; the worker's files are
-    those the run's process draws from the same summary and history (pixel-identical)."""
+    map first, then the other figures drawn from the scenario, the dearest), the run's
+    process from the back (the per-generation and per-count ones), each figure once; the
+    worker's files are those the run's process draws from the same summary and history
+    (pixel-identical)."""
     from hapsplan.report.workers import FigureWorkers
 
     for name in ("config.toml", "history.csv", "summary.json"):
@@ -159,9 +161,12 @@ def test_a_ready_worker_and_the_run_share_the_figures(run, tmp_path):
         while (stem := share.take()) is not None:
             mine.append(stem)
         theirs = share.wait()
-    assert mine and mine == stems[::-1][: len(mine)]  # from the back
-    assert list(theirs) == stems[: len(theirs)]  # from the front
-    assert stems[:2] == ["fig_receivers_map", "fig_count_over_generations"]
+    scenario_first = [s for s in stems if s not in report.SCENARIO_FREE_FIGURES]
+    scenario_first += [s for s in stems if s in report.SCENARIO_FREE_FIGURES]
+    assert share.order == scenario_first
+    assert share.order[:4] == ["fig_receivers_map", "fig_crlb_maps", "fig_skyplot", "fig_haps_plan"]
+    assert mine and mine == share.order[::-1][: len(mine)]  # from the back
+    assert list(theirs) == share.order[: len(theirs)]  # from the front
     assert len(theirs) >= 2 and len(mine) + len(theirs) == len(stems)
     for stem, (paths, png) in theirs.items():
         assert paths == [str(tmp_path / f"{stem}.png")]
@@ -184,6 +189,75 @@ def test_workers_closed_before_any_figure_is_asked_for_are_ended_at_once(run, tm
     workers.close()
     assert processes and [p.exitcode for p in processes] == [-signal.SIGTERM]
     assert not list(tmp_path.glob("fig_*"))
+
+
+def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib():
+    """The package's names load on first use, so that the command line can import the
+    figure workers, and fork them, before numpy (one thread, nothing a fork would break)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, hapsplan.report as r, hapsplan.report.workers as w; "
+        "light = not {'numpy', 'matplotlib'} & set(sys.modules); "
+        "method = w.start_method(); "
+        "fig = r.build_figure; "
+        "print(light, method, 'numpy' in sys.modules, callable(fig), "
+        "'write_all' in dir(r), w.start_method())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    fork = "fork" if sys.platform.startswith("linux") else "spawn"
+    assert out == ["True", fork, "True", "True", "True", "spawn"]
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        report.no_such_name  # noqa: B018
+
+
+def test_a_command_line_run_forks_its_figure_worker_and_draws_what_this_process_draws(
+    tmp_path,
+):
+    """``hapsplan run`` starts its figure worker before it imports numpy, so on Linux it
+    is forked; its figures are pixel for pixel those drawn in one process from the same
+    run folder (``report.regenerate``)."""
+    import shutil
+    import subprocess
+    import sys
+
+    run_dir = tmp_path / "run"
+    code = (
+        "import sys, hapsplan.report.workers as w\n"
+        "seen = []\n"
+        "method = w.start_method\n"
+        "w.start_method = lambda: seen.append(method()) or seen[-1]\n"
+        "w.default_figure_workers = lambda: 1\n"
+        "from hapsplan.cli import main\n"
+        "code = main(sys.argv[1:])\n"
+        "print(seen)\n"
+        "raise SystemExit(code)\n"
+    )
+    args = ["run", "--quiet", "--seed", "3", "--receivers", "12", "--population", "8"]
+    args += ["--generations", "2", "--out", str(run_dir)]
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr
+    fork = "fork" if sys.platform.startswith("linux") else "spawn"
+    assert proc.stdout.strip().splitlines()[-1] == repr([fork])
+    here = tmp_path / "here"
+    here.mkdir()
+    for name in ("config.toml", "history.csv", "summary.json"):
+        shutil.copy(run_dir / name, here / name)
+    report.regenerate(here)
+    pngs = sorted(p.name for p in run_dir.glob("fig_*.png"))
+    assert len(pngs) == len(
+        report.figure_stems(
+            report.outputs.rundir.read_summary(run_dir / "summary.json"),
+            report.read_history(run_dir / "history.csv"),
+        )
+    )
+    for name in pngs:
+        assert (run_dir / name).read_bytes() == (here / name).read_bytes(), name
 
 
 def test_default_figure_workers_by_cpu_count(monkeypatch):

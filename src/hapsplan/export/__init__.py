@@ -60,7 +60,7 @@ def write_plan_files(run_dir: str | Path, plan: Plan) -> list[Path]:
     written = []
     for name, text in FORMATS.values():
         path = Path(run_dir) / name
-        rundir.atomic_write_text(path, text(plan))
+        rundir.atomic_write_text(path, text(plan), durable=False)
         written.append(path)
     return written
 
@@ -96,5 +96,5 @@ def export_run(
     name, text = FORMATS[fmt]
     plan = plan_from_run(run_dir)
     path = Path(out) if out is not None else Path(run_dir) / name
-    rundir.atomic_write_text(path, text(plan))
+    rundir.atomic_write_text(path, text(plan), durable=False)
     return path

@@ -450,5 +450,5 @@ def write_report_html(
         )
     parts.append("</body></html>\n")
     path = Path(path)
-    atomic_write_text(path, "\n".join(parts))
+    atomic_write_text(path, "\n".join(parts), durable=False)
     return path

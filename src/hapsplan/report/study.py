@@ -441,5 +441,5 @@ def write_study_report(
     )
     parts.append("</body></html>\n")
     paths["study.html"] = out / "study.html"
-    atomic_write_text(paths["study.html"], "\n".join(parts))
+    atomic_write_text(paths["study.html"], "\n".join(parts), durable=False)
     return paths

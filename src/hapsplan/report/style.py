@@ -237,7 +237,9 @@ def write_figure(
         png = render_figure(fig, "png")
         for fmt in formats:
             path = stem.with_name(f"{stem.name}.{fmt}")
-            atomic_write_bytes(path, png if fmt == "png" else render_figure(fig, fmt))
+            atomic_write_bytes(
+                path, png if fmt == "png" else render_figure(fig, fmt), durable=False
+            )
             paths.append(path)
     return paths, png
 
@@ -265,6 +267,6 @@ def save_figure(fig: Figure, stem: Path) -> tuple[Path, Path, bytes]:
         pdf = render_figure(fig, "pdf")
     png_path = stem.with_name(stem.name + ".png")
     pdf_path = stem.with_name(stem.name + ".pdf")
-    atomic_write_bytes(png_path, png)
-    atomic_write_bytes(pdf_path, pdf)
+    atomic_write_bytes(png_path, png, durable=False)
+    atomic_write_bytes(pdf_path, pdf, durable=False)
     return png_path, pdf_path, png

@@ -414,5 +414,5 @@ def write_view3d(
         config={"displaylogo": False, "responsive": True},
     )
     path = Path(path)
-    atomic_write_text(path, text)
+    atomic_write_text(path, text, durable=False)  # rebuilt by hapsplan report
     return path

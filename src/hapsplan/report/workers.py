@@ -6,15 +6,18 @@ a time from what the run folder holds (``summary.json``, ``history.csv``,
 ``simulate.json``) and the run's configuration, writes its files atomically and returns
 the PNG for the report.
 
-The workers are started with the ``spawn`` context, never by forking the running process
-(its Embree scene and threads do not survive a fork). They are started first, before the
-run builds its scenario (:func:`start_figure_workers`, given the configuration itself), at
-the lowest CPU priority (nice 19), so that their start-up (matplotlib's imports, their own
-scenario built from the configuration) runs on what the scenario build and the
-optimisation leave idle and never slows them. The one figure that does not depend on the
-result, the receivers map, is drawn then too (:data:`EARLY_FIGURES`), with the font
-lookups of a first figure; its files are written only when the run asks for its figures,
-after ``summary.json``.
+The workers are started first, before the run builds its scenario
+(:func:`start_figure_workers`, given the configuration itself; the command line starts
+them before it imports the run's modules), at the lowest CPU priority (nice 19), so that
+their start-up (matplotlib's imports, their own scenario built from the configuration)
+runs on what the scenario build and the optimisation leave idle and never slows them. A
+process that has not yet imported numpy and runs one thread (the command line's, at that
+point) is forked on Linux: a copy of a small interpreter in milliseconds, where ``spawn``
+takes about 0.3 s to start a fresh one and import the command line again. Any other is
+never forked (its BLAS or Embree threads do not survive a fork): its workers are spawned.
+The one figure that does not depend on the result, the receivers map, is drawn then too
+(:data:`EARLY_FIGURES`), with the font lookups of a first figure; its files are written
+only when the run asks for its figures, after ``summary.json``.
 
 The figures are then shared (:class:`FigureShare`): a ready worker takes them one at a time
 from the front of the list, while the run's process writes the 3D view and the plan files
@@ -48,7 +51,7 @@ __all__ = [
 
 #: Modules a worker imports first, at its low priority.
 _PRELOAD = [
-    "hapsplan.report",
+    "hapsplan.report.outputs",  # the names of hapsplan.report
     "hapsplan.scenario",
     "matplotlib.figure",
     "matplotlib.backends.backend_agg",
@@ -91,7 +94,17 @@ def default_figure_workers() -> int:
     return 1 if cpus < MANY_CPUS else min(cpus, 4)
 
 
-def _warm_up(run_dir: str, nice: int, warm: Any, config: Any = None) -> None:
+def start_method() -> str:
+    """How worker processes are started here: ``"fork"`` on Linux from a process with one
+    thread that has not imported numpy (nothing in it that a fork would break), else
+    ``"spawn"``."""
+    if sys.platform.startswith("linux") and "numpy" not in sys.modules:
+        if threading.active_count() == 1:
+            return "fork"
+    return "spawn"
+
+
+def _warm_up(run_dir: str | None, nice: int, warm: Any, config: Any = None) -> None:
     """Worker start-up: nice value raised to ``nice`` (if lower) and the imports, after which
     the event ``warm`` is set (the worker now draws sooner than the run's process could,
     which would start with these imports); then the scenario rebuilt from ``config`` (the
@@ -108,7 +121,8 @@ def _warm_up(run_dir: str, nice: int, warm: Any, config: Any = None) -> None:
     for module in _PRELOAD:
         importlib.import_module(module)
     warm.set()
-    _STATE["run_dir"] = run_dir
+    if run_dir is not None:
+        _STATE["run_dir"] = run_dir
     if config is not None:
         _STATE["config"] = config
     _ = _scenario().satellite_only_crlb_m  # the maps' first need, computed once here
@@ -126,17 +140,18 @@ def _scenario():
     return _STATE["scenario"]
 
 
-def _figure(stem: str):
-    """One figure of the run in this worker's folder (:func:`hapsplan.report.build_figure`)."""
+def _figure(stem: str, run_dir: str | None = None):
+    """One figure of the run in ``run_dir`` (:func:`hapsplan.report.build_figure`); the
+    early figures (:data:`EARLY_FIGURES`) need no run folder."""
     from hapsplan import report, rundir
 
-    run_dir = Path(_STATE["run_dir"])
     scenario = None if stem in report.SCENARIO_FREE_FIGURES else _scenario()
     roi = None
     if scenario is not None:
-        roi = scenario.provenance.get("roi_lla") or report._roi_of(_STATE.get("config"))
+        roi = report.run_roi_lla(scenario, _STATE.get("config"))
     if stem in EARLY_FIGURES:  # drawn from the scenario alone
         return report.build_figure(stem, scenario, {}, None, roi_lla=roi)
+    run_dir = Path(run_dir)
     summary = rundir.read_summary(run_dir / rundir.SUMMARY)
     history_path = run_dir / rundir.HISTORY
     history = rundir.read_history(history_path) if history_path.exists() else None
@@ -158,13 +173,15 @@ def _render_early(stem: str, formats: Sequence[str]) -> dict[str, bytes]:
     return out
 
 
-def _render(stem: str, formats: Sequence[str], write: bool) -> tuple[list[str], bytes]:
+def _render(
+    run_dir: str, stem: str, formats: Sequence[str], write: bool
+) -> tuple[list[str], bytes]:
     """Draw one figure from the run folder; write it in ``formats`` when ``write``."""
     from hapsplan.report.style import render_figure, write_figure
 
-    fig = _figure(stem)
+    fig = _figure(stem, run_dir)
     if write:
-        paths, png = write_figure(fig, Path(_STATE["run_dir"]) / stem, formats)
+        paths, png = write_figure(fig, Path(run_dir) / stem, formats)
         return [str(p) for p in paths], png
     return [], render_figure(fig, "png")
 
@@ -181,7 +198,7 @@ def _write_early(
         paths = []
         for fmt in formats if write else ():
             path = stem.with_name(f"{stem.name}.{fmt}")
-            atomic_write_bytes(path, rendered[fmt])
+            atomic_write_bytes(path, rendered[fmt], durable=False)
             paths.append(str(path))
         done.set_result((paths, rendered["png"]))
     except BaseException as exc:  # noqa: BLE001 - handed to the caller waiting on done
@@ -193,8 +210,9 @@ class FigureWorkers:
 
     Parameters
     ----------
-    run_dir : Path
-        The run folder; it may not exist yet when ``config`` is given.
+    run_dir : Path or None
+        The run folder; it may not exist yet when ``config`` is given, and may be set
+        later (:attr:`run_dir`, before any figure is asked for) when ``config`` is given.
     n_workers : int
         Number of processes (>= 1).
     config : RunConfig, optional
@@ -203,19 +221,19 @@ class FigureWorkers:
         ``config.toml``, which must then exist when the pool starts.
     """
 
-    def __init__(self, run_dir: Path, n_workers: int, config: Any = None) -> None:
-        from hapsplan.config import load_config
-        from hapsplan.rundir import CONFIG
-
-        # spawn: a fresh interpreter per worker, started from a thread of its own whose
-        # priority is lowered first, so that the worker runs at that priority from its first
-        # instruction (its interpreter start and imports included) and no process is left
-        # behind at a lowered priority (a fork server would be, for every later user)
-        context = multiprocessing.get_context("spawn")
-        self.run_dir = Path(run_dir)
+    def __init__(self, run_dir: Path | None, n_workers: int, config: Any = None) -> None:
+        # chosen first: the imports below must not decide it (rundir imports numpy)
+        method = start_method()
+        context = multiprocessing.get_context(method)
+        #: the run folder the figures are drawn from and written to
+        self.run_dir = None if run_dir is None else Path(run_dir)
         self.n_workers = int(n_workers)
-        #: the formats the early figures are drawn in: PNG and ``[output] formats``
         if config is None:
+            from hapsplan.config import load_config
+            from hapsplan.rundir import CONFIG
+
+            if self.run_dir is None:
+                raise ValueError("figure workers need the run folder or the configuration")
             config = load_config(self.run_dir / CONFIG)
         self.config = config
         formats = config.output.formats
@@ -227,22 +245,36 @@ class FigureWorkers:
             self.n_workers,
             mp_context=context,
             initializer=_warm_up,
-            initargs=(str(run_dir), self.nice, self._warm, config),
+            initargs=(
+                None if self.run_dir is None else str(self.run_dir),
+                self.nice,
+                self._warm,
+                config,
+            ),
         )
         self._early: dict[str, Future] = {}
         self._started: list[Future] = []
         #: futures of the figures the workers write (render() and share()); close() waits
         #: for these only
         self._claimed: list[Future] = []
-        starter = threading.Thread(target=self._start, name="hapsplan-figure-workers")
-        starter.start()
-        starter.join()
+        if method == "fork":
+            # forked from this (only) thread, all at the first task; each worker lowers
+            # its own priority before its imports
+            self._start(lower=False)
+        else:
+            # spawned from a thread of its own whose priority is lowered first, so that a
+            # worker runs at that priority from its first instruction (its interpreter
+            # start and imports included) and no process is left behind at a lowered
+            # priority (a fork server would be, for every later user)
+            starter = threading.Thread(target=self._start, name="hapsplan-figure-workers")
+            starter.start()
+            starter.join()
 
-    def _start(self) -> None:
-        # an executor starts a worker process in the thread that submits a task, one per
+    def _start(self, lower: bool = True) -> None:
+        # an executor spawns a worker process in the thread that submits a task, one per
         # task until all are running: so all of them are started here, at this thread's
         # lowered priority (Linux: per thread; elsewhere each worker lowers its own)
-        if sys.platform.startswith("linux"):
+        if lower and sys.platform.startswith("linux"):
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
         # the figures that need no result are drawn by the first worker to be ready
         self._early = {
@@ -250,6 +282,11 @@ class FigureWorkers:
             for stem in EARLY_FIGURES
         }
         self._started = [self._pool.submit(os.getpid) for _ in range(self.n_workers - 1)]
+
+    def _folder(self) -> str:
+        if self.run_dir is None:
+            raise ValueError("figure workers asked for figures before their run folder was set")
+        return str(self.run_dir)
 
     def ready(self, timeout: float | None = 0.0) -> bool:
         """Whether a worker has its imports (waits up to ``timeout`` seconds for one;
@@ -266,16 +303,17 @@ class FigureWorkers:
         are drawn now, from the run folder's files.
         """
         formats = tuple(formats)
+        folder = Path(self._folder())
         futures: dict[str, Future] = {}
         for stem in stems:
             early = self._early.get(stem)
             if early is None or not set(formats) <= set(self.early_formats):
-                futures[stem] = self._pool.submit(_render, stem, formats, write)
+                futures[stem] = self._pool.submit(_render, str(folder), stem, formats, write)
             else:
                 futures[stem] = done = Future()
                 early.add_done_callback(
                     lambda f, stem=stem, done=done: _write_early(
-                        f, self.run_dir / stem, formats, write, done
+                        f, folder / stem, formats, write, done
                     )
                 )
             self._claimed.append(futures[stem])
@@ -317,12 +355,15 @@ class FigureWorkers:
 class FigureShare:
     """A run's figures shared between its figure workers and its own process.
 
-    The figures are taken one at a time: a worker takes the next from the front of
-    ``stems`` once it is ready (its early figure drawn) and each time it has written one; the
-    run's process takes the next from the back (:meth:`take`) and draws it itself. So the
-    figures are drawn on two CPUs when the worker is ready, and by the run's process alone,
-    as without workers, while it is not (it joins in when it is). An early figure
-    (:data:`EARLY_FIGURES`) is the worker's once drawn, else the run's process's.
+    The figures are taken one at a time from one list (:attr:`order`): ``stems`` with the
+    figures drawn from the scenario (maps, sky plot) first, which cost about twice the
+    per-generation and per-count ones. A worker takes the next from the front once it is
+    ready (its early figure drawn) and each time it has written one; the run's process,
+    whose first figure also pays matplotlib's import, takes the next from the back
+    (:meth:`take`), the cheap ones, and draws it itself. So the figures are drawn on two
+    CPUs when the worker is ready, and by the run's process alone, as without workers,
+    while it is not (it joins in when it is). An early figure (:data:`EARLY_FIGURES`) is
+    the worker's once drawn, else the run's process's.
 
     Parameters
     ----------
@@ -340,10 +381,16 @@ class FigureShare:
         self, workers: FigureWorkers, stems: Sequence[str], formats: Sequence[str], write: bool
     ) -> None:
         self._workers = workers
+        self._folder = Path(workers._folder())
         self._formats = tuple(formats)
         self._write = bool(write)
         self._lock = threading.Lock()
-        self._left = list(stems)  # taken by no one yet
+        from hapsplan.report import SCENARIO_FREE_FIGURES
+
+        #: the order in which the figures are taken (workers: front; this process: back)
+        self.order = [s for s in stems if s not in SCENARIO_FREE_FIGURES]
+        self.order += [s for s in stems if s in SCENARIO_FREE_FIGURES]
+        self._left = list(self.order)  # taken by no one yet
         self._theirs: dict[str, Future] = {}  # stem -> future of (paths, png), the workers'
         early_ok = set(self._formats) <= set(workers.early_formats)
         self._early = {s: f for s, f in workers._early.items() if s in self._left and early_ok}
@@ -362,9 +409,7 @@ class FigureShare:
                     self._left.remove(stem)
                     done = self._theirs[stem] = Future()
                     self._workers._claimed.append(done)
-                    _write_early(
-                        early, self._workers.run_dir / stem, self._formats, self._write, done
-                    )
+                    _write_early(early, self._folder / stem, self._formats, self._write, done)
         self._next()
 
     def _next(self, previous: Future | None = None) -> None:
@@ -378,7 +423,9 @@ class FigureShare:
                 return
             stem = stems[0]
             try:
-                future = self._workers._pool.submit(_render, stem, self._formats, self._write)
+                future = self._workers._pool.submit(
+                    _render, str(self._folder), stem, self._formats, self._write
+                )
             except RuntimeError:  # the pool is shut down: the caller draws it
                 return
             self._left.remove(stem)
@@ -400,7 +447,7 @@ class FigureShare:
 
 
 def start_figure_workers(
-    run_dir: Path, n_workers: int | None = None, config: Any = None
+    run_dir: Path | None, n_workers: int | None = None, config: Any = None
 ) -> FigureWorkers | None:
     """Start figure workers for ``run_dir`` (:func:`default_figure_workers` by default), or
     ``None`` where no processes are to be used; ``config``: see :class:`FigureWorkers`."""
