@@ -1,10 +1,18 @@
-"""The interactive 3D view of a run (``view3d.html``), drawn with plotly.
+"""The interactive 3D view of a run (``view3d.html``), drawn with plotly.js.
 
-Plotly is imported only when the view is drawn.
+The figure is built as the plain dictionary plotly.js draws (traces and layout, numeric
+arrays as base64 typed arrays) and written into one page with the plotly.js bundle that
+the plotly package ships, inline: the same page as plotly's ``Figure.to_html``, without
+importing plotly or validating the figure through its objects, which cost about 0.1 s of
+every run. ``tests/report/test_view3d.py`` checks the figure against plotly's validators.
 """
 
 from __future__ import annotations
 
+import base64
+import html
+import json
+import pkgutil
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -17,7 +25,7 @@ from hapsplan._format import number_text
 from hapsplan.report.maps import city_to_region_enu, haps_lla_array, roi_polygon_city, view_box
 from hapsplan.report.sky import haps_look, sat_label, worst_receiver
 from hapsplan.report.style import HAPS_COLOR, LOS_COLOR, NLOS_COLOR
-from hapsplan.rundir import atomic_write_text
+from hapsplan.rundir import atomic_write_bytes
 
 if TYPE_CHECKING:
     from hapsplan.scenario import Scenario
@@ -63,6 +71,27 @@ def _cone_shell_surfaces(scenario: Scenario, n_az: int = 73, n_r: int = 12) -> l
     return out
 
 
+#: The receivers' colour scale: viridis at the ten stops of plotly's named ``"Viridis"``
+#: (``plotly.colors.get_colorscale("Viridis")``, checked by the tests), which plotly.js's
+#: own ``"Viridis"`` would draw with other stops.
+VIRIDIS = [
+    [k / 9, c]
+    for k, c in enumerate(
+        (
+            "#440154",
+            "#482878",
+            "#3e4989",
+            "#31688e",
+            "#26828e",
+            "#1f9e89",
+            "#35b779",
+            "#6ece58",
+            "#b5de2b",
+            "#fde725",
+        )
+    )
+]
+
 #: Display height/width ratio of the HAPS-region scene of the 3D view (vertically
 #: exaggerated, and labelled so).
 _VIEW3D_REGION_Z_ASPECT = 0.3
@@ -70,11 +99,43 @@ _VIEW3D_REGION_Z_ASPECT = 0.3
 _VIEW3D_REGION_BOX = 0.8
 
 
-def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any = None):
-    """The plotly figure of :func:`write_view3d`."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
+def _typed(values: ArrayLike) -> dict[str, str]:
+    """A numeric array as a plotly.js typed array: its little-endian bytes in base64, with
+    its shape when it has more than one axis (the form plotly 6 writes, read by
+    plotly.js 2.28 and later)."""
+    a = np.asarray(values)
+    dtype = "<f8" if a.dtype.kind == "f" else "<i4"
+    out = {
+        "dtype": dtype[1:],
+        "bdata": base64.b64encode(np.ascontiguousarray(a, dtype=dtype).tobytes()).decode(),
+    }
+    if a.ndim > 1:
+        out["shape"] = ", ".join(str(n) for n in a.shape)
+    return out
 
+
+def _xyz(points: NDArray[np.float64]) -> dict[str, dict[str, str]]:
+    """``x``, ``y`` and ``z`` of a trace from points ``(..., 3)``."""
+    return {axis: _typed(points[..., k]) for k, axis in enumerate("xyz")}
+
+
+def _subplot_domains(widths: tuple[float, ...], spacing: float) -> list[list[float]]:
+    """Horizontal domains of subplots side by side, as plotly's ``make_subplots`` lays out
+    ``column_widths`` with ``horizontal_spacing``."""
+    usable = 1.0 - spacing * (len(widths) - 1)
+    total = sum(widths)
+    out, x = [], 0.0
+    for w in widths:
+        out.append([x, x + usable * w / total])
+        x = out[-1][1] + spacing
+    return out
+
+
+def _view3d_figure(
+    scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any = None
+) -> dict[str, Any]:
+    """The plotly figure of :func:`write_view3d`, as the figure dictionary plotly.js draws
+    (``data``, ``layout``; plotly's default template included)."""
     city = scenario.city
     rx = scenario.receivers_enu_m
     haps = haps_lla_array(summary.get("best", {}).get("haps"))
@@ -92,39 +153,27 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
     half_width_km = float(region.box_enu_m[1, 0]) / 1000.0
     height_km = float(region.box_enu_m[1, 2]) / 1000.0
     z_exaggeration = max(1.0, _VIEW3D_REGION_Z_ASPECT / (height_km / (2.0 * half_width_km)))
-    fig = make_subplots(
-        rows=1,
-        cols=2,
-        specs=[[{"type": "scene"}, {"type": "scene"}]],
-        column_widths=[0.58, 0.42],
-        horizontal_spacing=0.07,
-        subplot_titles=(
-            "City frame [m], true scale; link rays show directions (fixed length "
-            f"{ray_len:.0f} m), not distances",
-            f"HAPS region frame [km] about p_c; vertical exaggeration ×{z_exaggeration:.1f}",
-        ),
-    )
-    cbar_x = float(fig.layout.scene.domain.x[1]) + 0.005
+    domains = _subplot_domains((0.58, 0.42), 0.07)
+    cbar_x = domains[0][1] + 0.005
+    city_traces: list[dict[str, Any]] = []
+    region_traces: list[dict[str, Any]] = []
     v, f = _crop_mesh(np.asarray(city.vertices_enu_m), np.asarray(city.faces), view)
     if f.size:
-        fig.add_trace(
-            go.Mesh3d(
-                x=v[:, 0],
-                y=v[:, 1],
-                z=v[:, 2],
-                i=f[:, 0],
-                j=f[:, 1],
-                k=f[:, 2],
-                color="#c8c8c8",
-                opacity=1.0,
-                flatshading=True,
-                name="Buildings",
-                hoverinfo="skip",
-                showlegend=True,
-                lighting={"ambient": 0.55, "diffuse": 0.7, "specular": 0.05},
-            ),
-            row=1,
-            col=1,
+        city_traces.append(
+            {
+                "type": "mesh3d",
+                **_xyz(v),
+                "i": _typed(f[:, 0]),
+                "j": _typed(f[:, 1]),
+                "k": _typed(f[:, 2]),
+                "color": "#c8c8c8",
+                "opacity": 1.0,
+                "flatshading": True,
+                "name": "Buildings",
+                "hoverinfo": "skip",
+                "showlegend": True,
+                "lighting": {"ambient": 0.55, "diffuse": 0.7, "specular": 0.05},
+            }
         )
     ok = np.isfinite(chosen)
     finite_vals = chosen[ok]
@@ -133,16 +182,15 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
         f"(satellites only {number_text(sat_only[i], 2, ' m')})"
         for i in range(len(rx))
     ]
-    fig.add_trace(
-        go.Scatter3d(
-            x=rx[ok, 0],
-            y=rx[ok, 1],
-            z=rx[ok, 2],
-            mode="markers",
-            marker={
+    city_traces.append(
+        {
+            "type": "scatter3d",
+            **_xyz(rx[ok]),
+            "mode": "markers",
+            "marker": {
                 "size": 4,
-                "color": finite_vals,
-                "colorscale": "Viridis",
+                "color": _typed(finite_vals),
+                "colorscale": VIRIDIS,
                 "cmin": float(finite_vals.min()) if finite_vals.size else 0.0,
                 "cmax": float(finite_vals.max()) if finite_vals.size else 1.0,
                 "colorbar": {
@@ -154,40 +202,32 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
                 },
                 "line": {"width": 0},
             },
-            text=[hover[i] for i in np.flatnonzero(ok)],
-            hoverinfo="text",
-            name=f"Receivers (colour: 3D CRLB with {haps.shape[0]} HAPS)",
-        ),
-        row=1,
-        col=1,
+            "text": [hover[i] for i in np.flatnonzero(ok)],
+            "hoverinfo": "text",
+            "name": f"Receivers (colour: 3D CRLB with {haps.shape[0]} HAPS)",
+        }
     )
     if (~ok).any():
-        fig.add_trace(
-            go.Scatter3d(
-                x=rx[~ok, 0],
-                y=rx[~ok, 1],
-                z=rx[~ok, 2],
-                mode="markers",
-                marker={"size": 4, "color": "black", "symbol": "x"},
-                text=[hover[i] for i in np.flatnonzero(~ok)],
-                hoverinfo="text",
-                name="Unobservable receivers (CRLB unbounded)",
-            ),
-            row=1,
-            col=1,
+        city_traces.append(
+            {
+                "type": "scatter3d",
+                **_xyz(rx[~ok]),
+                "mode": "markers",
+                "marker": {"size": 4, "color": "black", "symbol": "x"},
+                "text": [hover[i] for i in np.flatnonzero(~ok)],
+                "hoverinfo": "text",
+                "name": "Unobservable receivers (CRLB unbounded)",
+            }
         )
-    fig.add_trace(
-        go.Scatter3d(
-            x=[rx[j, 0]],
-            y=[rx[j, 1]],
-            z=[rx[j, 2]],
-            mode="markers",
-            marker={"size": 7, "color": "white", "line": {"color": "black", "width": 3}},
-            name=f"Receiver {j} (worst with satellites only)",
-            hoverinfo="name",
-        ),
-        row=1,
-        col=1,
+    city_traces.append(
+        {
+            "type": "scatter3d",
+            **_xyz(rx[j : j + 1]),
+            "mode": "markers",
+            "marker": {"size": 7, "color": "white", "line": {"color": "black", "width": 3}},
+            "name": f"Receiver {j} (worst with satellites only)",
+            "hoverinfo": "name",
+        }
     )
     # links of the selected receiver, as direction rays
     links = scenario.satellite_links[0]
@@ -213,45 +253,40 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
     for (kind, is_los), segs in sorted(rays.items()):
         xs, ys, zs, texts = [], [], [], []
         for a, b, name in segs:
-            xs += [a[0], b[0], None]
-            ys += [a[1], b[1], None]
-            zs += [a[2], b[2], None]
+            xs += [float(a[0]), float(b[0]), None]
+            ys += [float(a[1]), float(b[1]), None]
+            zs += [float(a[2]), float(b[2]), None]
             texts += [name, name, None]
-        fig.add_trace(
-            go.Scatter3d(
-                x=xs,
-                y=ys,
-                z=zs,
-                mode="lines",
-                line={
+        city_traces.append(
+            {
+                "type": "scatter3d",
+                "x": xs,
+                "y": ys,
+                "z": zs,
+                "mode": "lines",
+                "line": {
                     "color": LOS_COLOR if is_los else NLOS_COLOR,
                     "width": 5 if kind == "HAPS" else 3,
                     "dash": "solid" if kind == "Satellite" else "dash",
                 },
-                text=texts,
-                hoverinfo="text",
-                name=f"{kind} {'LOS' if is_los else 'NLOS'} from receiver {j} ({len(segs)})",
-            ),
-            row=1,
-            col=1,
+                "text": texts,
+                "hoverinfo": "text",
+                "name": f"{kind} {'LOS' if is_los else 'NLOS'} from receiver {j} ({len(segs)})",
+            }
         )
     # region scene: feasible shell, HAPS, city box, true-scale links
     for surf in _cone_shell_surfaces(scenario):
-        xyz = surf["xyz"]
-        fig.add_trace(
-            go.Surface(
-                x=xyz[..., 0],
-                y=xyz[..., 1],
-                z=xyz[..., 2],
-                opacity=0.25,
-                showscale=False,
-                colorscale=[[0, "#3182bd"], [1, "#3182bd"]],
-                name=f"Feasible region: {surf['name']}",
-                hoverinfo="name",
-                showlegend=True,
-            ),
-            row=1,
-            col=2,
+        region_traces.append(
+            {
+                "type": "surface",
+                **_xyz(surf["xyz"]),
+                "opacity": 0.25,
+                "showscale": False,
+                "colorscale": [[0, "#3182bd"], [1, "#3182bd"]],
+                "name": f"Feasible region: {surf['name']}",
+                "hoverinfo": "name",
+                "showlegend": True,
+            }
         )
     b = city.bounds_enu_m
     box_city = np.array(
@@ -267,39 +302,33 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
         ]
     )
     box = city_to_region_enu(scenario, box_city) / 1000.0
-    fig.add_trace(
-        go.Scatter3d(
-            x=box[:, 0],
-            y=box[:, 1],
-            z=box[:, 2],
-            mode="lines",
-            line={"color": "black", "width": 4},
-            name="City model extent",
-        ),
-        row=1,
-        col=2,
+    region_traces.append(
+        {
+            "type": "scatter3d",
+            **_xyz(box),
+            "mode": "lines",
+            "line": {"color": "black", "width": 4},
+            "name": "City model extent",
+        }
     )
     if haps.shape[0]:
         hk = haps_region / 1000.0
-        fig.add_trace(
-            go.Scatter3d(
-                x=hk[:, 0],
-                y=hk[:, 1],
-                z=hk[:, 2],
-                mode="markers+text",
-                marker={
+        region_traces.append(
+            {
+                "type": "scatter3d",
+                **_xyz(hk),
+                "mode": "markers+text",
+                "marker": {
                     "size": 6,
                     "color": HAPS_COLOR,
                     "symbol": "diamond",
                     "line": {"color": "black", "width": 1},
                 },
-                text=[f"H{k + 1} {lla[2] / 1000:.1f} km" for k, lla in enumerate(haps)],
-                textposition="top center",
-                name="HAPS (label: altitude)",
-                hoverinfo="text",
-            ),
-            row=1,
-            col=2,
+                "text": [f"H{k + 1} {lla[2] / 1000:.1f} km" for k, lla in enumerate(haps)],
+                "textposition": "top center",
+                "name": "HAPS (label: altitude)",
+                "hoverinfo": "text",
+            }
         )
         rx_region = city_to_region_enu(scenario, rx[j]) / 1000.0
         for is_los in (True, False):
@@ -308,24 +337,29 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
                 continue
             xs, ys, zs = [], [], []
             for k in sel:
-                xs += [rx_region[0], hk[k, 0], None]
-                ys += [rx_region[1], hk[k, 1], None]
-                zs += [rx_region[2], hk[k, 2], None]
-            fig.add_trace(
-                go.Scatter3d(
-                    x=xs,
-                    y=ys,
-                    z=zs,
-                    mode="lines",
-                    line={"color": LOS_COLOR if is_los else NLOS_COLOR, "width": 3},
-                    name=f"HAPS {'LOS' if is_los else 'NLOS'} from receiver {j} (true scale)",
-                ),
-                row=1,
-                col=2,
+                xs += [float(rx_region[0]), float(hk[k, 0]), None]
+                ys += [float(rx_region[1]), float(hk[k, 1]), None]
+                zs += [float(rx_region[2]), float(hk[k, 2]), None]
+            region_traces.append(
+                {
+                    "type": "scatter3d",
+                    "x": xs,
+                    "y": ys,
+                    "z": zs,
+                    "mode": "lines",
+                    "line": {"color": LOS_COLOR if is_los else NLOS_COLOR, "width": 3},
+                    "name": f"HAPS {'LOS' if is_los else 'NLOS'} from receiver {j} (true scale)",
+                }
             )
+    titles = (
+        "City frame [m], true scale; link rays show directions (fixed length "
+        f"{ray_len:.0f} m), not distances",
+        f"HAPS region frame [km] about p_c; vertical exaggeration ×{z_exaggeration:.1f}",
+    )
     settings = summary.get("settings", {})
-    fig.update_layout(
-        title={
+    layout = {
+        "template": _plotly_template(),
+        "title": {
             "text": (
                 f"hapsplan 3D view: {haps.shape[0]} HAPS, mean 3D CRLB "
                 f"{number_text(np.mean(chosen), 2, ' m')} (satellites only "
@@ -334,16 +368,18 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
             "x": 0.01,
             "font": {"size": 14},
         },
-        scene={
+        "scene": {
+            "domain": {"x": domains[0], "y": [0.0, 1.0]},
             "aspectmode": "data",
             # plotly's default eye (1.25, 1.25, 1.25) moved back a fifth, so that the vertical
             # axis's labels and title stay inside the scene's domain
             "camera": {"eye": {"x": 1.5, "y": 1.5, "z": 1.5}},
-            "xaxis_title": "East [m]",
-            "yaxis_title": "North [m]",
-            "zaxis_title": "Up [m]",
+            "xaxis": {"title": {"text": "East [m]"}},
+            "yaxis": {"title": {"text": "North [m]"}},
+            "zaxis": {"title": {"text": "Up [m]"}},
         },
-        scene2={
+        "scene2": {
+            "domain": {"x": domains[1], "y": [0.0, 1.0]},
             "aspectmode": "manual",
             # 0.8 of the scene's box: at full size the vertical axis's labels and title fall
             # outside the scene's domain, where WebGL clips them
@@ -352,18 +388,75 @@ def _view3d_figure(scenario: Scenario, summary: Mapping[str, Any], roi_lla: Any 
                 "y": _VIEW3D_REGION_BOX,
                 "z": _VIEW3D_REGION_BOX * height_km / (2 * half_width_km) * z_exaggeration,
             },
-            "xaxis_title": "East of p_c [km]",
-            "yaxis_title": "North of p_c [km]",
-            "zaxis_title": "Up [km]",
+            "xaxis": {"title": {"text": "East of p_c [km]"}},
+            "yaxis": {"title": {"text": "North of p_c [km]"}},
+            "zaxis": {"title": {"text": "Up [km]"}},
         },
-        legend={"x": 0.0, "y": -0.02, "yanchor": "top", "orientation": "h", "font": {"size": 11}},
-        margin={"l": 0, "r": 0, "t": 70, "b": 10},
-        height=780,
-        font={"family": "Georgia, 'Times New Roman', serif"},
-    )
-    for ann in fig.layout.annotations:
-        ann.font.size = 12
-    return fig
+        # the subplot titles, placed as make_subplots places them
+        "annotations": [
+            {
+                "text": text,
+                "font": {"size": 12},
+                "showarrow": False,
+                "x": (lo + hi) / 2.0,
+                "xanchor": "center",
+                "xref": "paper",
+                "y": 1.0,
+                "yanchor": "bottom",
+                "yref": "paper",
+            }
+            for text, (lo, hi) in zip(titles, domains, strict=True)
+        ],
+        "legend": {
+            "x": 0.0,
+            "y": -0.02,
+            "yanchor": "top",
+            "orientation": "h",
+            "font": {"size": 11},
+        },
+        "margin": {"l": 0, "r": 0, "t": 70, "b": 10},
+        "height": 780,
+        "font": {"family": "Georgia, 'Times New Roman', serif"},
+    }
+    data = [{**t, "scene": "scene"} for t in city_traces]
+    data += [{**t, "scene": "scene2"} for t in region_traces]
+    return {"data": data, "layout": layout}
+
+
+def _plotly_template() -> dict[str, Any]:
+    """Plotly's default template (``"plotly"``), as plotly's own figures embed it: read
+    from its package data, as plotly reads it, without building its validated objects."""
+    return json.loads(pkgutil.get_data("plotly", "package_data/templates/plotly.json"))
+
+
+def _plotly_js() -> bytes:
+    """The plotly.js bundle shipped with plotly (what ``plotly.offline.get_plotlyjs``
+    reads)."""
+    return pkgutil.get_data("plotly", "package_data/plotly.min.js")
+
+
+def _script_json(value: Any) -> str:
+    """JSON safe inside an HTML ``<script>``: ASCII, and ``<``, ``>``, ``&`` and ``/``
+    escaped (no ``</script>`` or comment can end the script early)."""
+    text = json.dumps(value, ensure_ascii=True, separators=(",", ":"), allow_nan=False)
+    for char, escape in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026"), ("/", "\\u002f")):
+        text = text.replace(char, escape)
+    return text
+
+
+#: The page around the figure: the library inline, one div, the figure drawn into it.
+_PAGE = (
+    '<!doctype html>\n<html>\n<head>\n<meta charset="utf-8" />\n'
+    "<title>{title}</title>\n"
+    "<style>html, body {{height: 100%;}}</style>\n</head>\n<body>\n"
+    '<div style="height:{height}px; width:100%;">\n<script>'
+)
+_PAGE_END = (
+    "</script>\n"
+    '<div id="view3d" class="plotly-graph-div" style="height:100%; width:100%;"></div>\n'
+    '<script>Plotly.newPlot("view3d", {data}, {layout}, {config});</script>\n'
+    "</div>\n</body>\n</html>\n"
+)
 
 
 def write_view3d(
@@ -407,12 +500,14 @@ def write_view3d(
         The file written.
     """
     fig = _view3d_figure(scenario, summary, roi_lla)
-    text = fig.to_html(
-        include_plotlyjs=True,
-        full_html=True,
-        include_mathjax=False,
-        config={"displaylogo": False, "responsive": True},
+    layout = fig["layout"]
+    head = _PAGE.format(title=html.escape(layout["title"]["text"]), height=layout["height"])
+    tail = _PAGE_END.format(
+        data=_script_json(fig["data"]),
+        layout=_script_json(layout),
+        config=_script_json({"displaylogo": False, "responsive": True}),
     )
     path = Path(path)
-    atomic_write_text(path, text, durable=False)  # rebuilt by hapsplan report
+    body = head.encode() + _plotly_js() + tail.encode()
+    atomic_write_bytes(path, body, durable=False)  # rebuilt by hapsplan report
     return path
