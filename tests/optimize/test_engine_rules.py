@@ -414,3 +414,22 @@ def test_tied_members_are_selected_equally_often():
     # member 3 (the largest SCD) wins every tournament it enters; the tied ones share the rest
     tied = np.bincount(chosen[chosen < 3], minlength=3)
     assert stats.chisquare(tied).pvalue > 1e-3, tied
+
+
+def test_remembered_fronts_are_used_only_for_the_same_f1_and_counts():
+    """The fronts the last selection found are reused only for exactly that population:
+    with the same ``f1`` and other counts (or the same counts and other ``f1``) the
+    fronts are sorted anew."""
+    from hapsplan.optimize import fast_non_dominated_sort
+
+    opt = ASDNSGA2(_objective, REGION, OptimizerSettings(population=4, count_max=4), seed=1)
+    f1 = np.array([10.0, 20.0, 30.0, 40.0])
+    counts = np.array([4, 3, 2, 1], dtype=np.int64)
+    known = fast_non_dominated_sort(np.column_stack([f1, counts.astype(float)]))
+    assert known.tolist() == [1, 1, 1, 1]
+    opt._known_ranks = (f1.copy(), counts.copy(), known)
+    np.testing.assert_array_equal(opt._ranks(f1, counts), known)
+    other_counts = np.array([1, 2, 3, 4], dtype=np.int64)  # now the first dominates all
+    np.testing.assert_array_equal(opt._ranks(f1, other_counts), [1, 2, 3, 4])
+    other_f1 = np.array([40.0, 30.0, 20.0, 10.0])
+    np.testing.assert_array_equal(opt._ranks(other_f1, counts), [4, 3, 2, 1])

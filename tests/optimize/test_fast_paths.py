@@ -53,6 +53,24 @@ def test_annd_matrix_bit_identical_to_all_pairs_formula(aggregation):
         assert got.tobytes() == ref.tobytes()
 
 
+@pytest.mark.parametrize("aggregation", ["mean", "sum"])
+def test_annd_matrix_of_many_shared_haps_collapses_them_with_the_same_floats(aggregation):
+    """More than 512 active HAPS, of distinct individuals that share HAPS from a small pool
+    (a converged front): the repeated points are collapsed before the distances, and the
+    matrix is the all-slot-pairs formula's, bit for bit."""
+    from hapsplan.optimize import selection
+
+    rng = np.random.default_rng(17)
+    m, n_max = 90, 8
+    pool = rng.random((40, 3))
+    z = pool[rng.integers(0, len(pool), (m, n_max))]
+    c = rng.integers(6, n_max + 1, m)
+    assert (np.arange(n_max)[None, :] < c[:, None]).sum() > selection._ANND_UNIQUE_MIN
+    assert len(np.unique(z.reshape(m, -1), axis=0)) == m  # no clones: every row computed
+    ref = _annd_reference(z, c, aggregation)
+    assert annd_matrix(z, c, aggregation).tobytes() == ref.tobytes()
+
+
 def _nds_reference(f):
     f = np.where(np.isnan(f), np.inf, f)
     le = np.all(f[:, None, :] <= f[None, :, :], axis=2)

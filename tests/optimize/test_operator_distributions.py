@@ -102,6 +102,9 @@ def test_unbounded_sbx_is_clipped_with_the_mass_beyond_the_bound():
     assert abs(np.mean(c1 == 0.0) - p) < 4.0 * math.sqrt(p * (1.0 - p) / n)
     c1, _ = sbx_crossover(y1, y2, 0.0, 1.0, eta, np.random.default_rng(8), 1.0, 0.0)
     assert np.mean(c1 == 0.0) < 1e-3
+    # exchanged (prob_swap = 1), the lower child is the second one, clipped the same way
+    _, c2 = sbx_crossover(y1, y2, 0.0, 1.0, eta, np.random.default_rng(8), 1.0, 1.0, bounded=False)
+    assert c2.min() == 0.0 and abs(np.mean(c2 == 0.0) - p) < 4.0 * math.sqrt(p * (1.0 - p) / n)
 
 
 def _binomial_band(k: int, n: int, p: float) -> bool:
@@ -327,3 +330,19 @@ def test_alignment_edge_cases_and_refusals():
     assert len(freq) == 6 and stats.chisquare(freq).pvalue > 1e-3
     np.testing.assert_array_equal(align_positions(empty, b3, "index", rng), [0, 1, 2])
     np.testing.assert_array_equal(align_positions(empty, b3), [0, 1, 2])  # no generator
+
+
+def test_polynomial_mutation_of_a_gene_just_above_its_lower_bound():
+    """``delta_1 = 0.02``: the ``u <= 0.5`` branch moves the gene down by at least ``x w``
+    with probability ``((1 - x)^(eta+1) - (1 - delta_1)^(eta+1)) / (2 (1 - (1 - delta_1)^(eta+1)))``
+    for ``x <= delta_1`` (inverting ``delta_q`` of Deb's bounded form), and never below the
+    bound; near the bound the exponent of ``(1 - delta_1)`` matters (at the centre it is
+    ``0.5^21``)."""
+    n, eta, lo, hi, d1 = 200_000, 20.0, 2.0, 6.0, 0.02
+    y = lo + d1 * (hi - lo)
+    out = polynomial_mutation(np.full(n, y), lo, hi, eta, np.random.default_rng(21))
+    a = (1.0 - d1) ** (eta + 1.0)
+    for x in (0.005, 0.01, 0.015):
+        p = ((1.0 - x) ** (eta + 1.0) - a) / (2.0 * (1.0 - a))
+        assert _binomial_band(int(np.count_nonzero(y - out >= x * (hi - lo))), n, p)
+    assert out.min() >= lo and out.max() <= hi

@@ -347,3 +347,31 @@ def test_mutation_gate_count_changes_and_minimum_one_gene():
     step = np.abs(k - counts)
     assert np.mean(step == 1) > 0.95  # +-1 steps (rarely cancelled by a count-gene PM move)
     assert np.all(k[counts == 1] >= 1) and np.all(k[counts == 8] <= 8)
+
+
+def test_crossover_pairs_crosses_with_the_configured_sbx_form():
+    """``sbx_bounded`` reaches SBX: the unbounded form gives both children of a gene one
+    spread factor, so their sum is the parents' sum wherever neither child is clipped,
+    while Deb's bounded form narrows the spread on the side of a nearby bound, which moves
+    the sum (docs/search.md Sec. 2.1)."""
+    n_pairs = 300
+    lo, hi = BOX
+    span = hi - lo
+    pa, pb = np.zeros((n_pairs, 8, 3)), np.zeros((n_pairs, 8, 3))
+    pa[:, 0] = lo + 0.02 * span  # one HAPS each, both near the lower corner of the box
+    pb[:, 0] = lo + 0.30 * span
+    ones = np.ones(n_pairs, dtype=np.int64)
+    sbx = np.ones(n_pairs, dtype=bool)
+    sums = {}
+    for bounded in (False, True):
+        settings = OptimizerSettings(sbx_bounded=bounded, sbx_prob_var=1.0, sbx_prob_swap=0.0)
+        rng = np.random.default_rng(11)
+        k1, x1, k2, x2 = crossover_pairs(
+            ones, pa, ones, pb, sbx, sbx, settings, BOX, rng, _fresh_from_region(rng)
+        )
+        assert np.all(k1 == 1) and np.all(k2 == 1)
+        inside = np.all((x1[:, 0] > lo) & (x1[:, 0] < hi) & (x2[:, 0] > lo) & (x2[:, 0] < hi), 1)
+        assert inside.sum() > n_pairs // 2
+        sums[bounded] = np.abs(x1[inside, 0] + x2[inside, 0] - pa[inside, 0] - pb[inside, 0])
+    assert np.all(sums[False] <= 1e-9 * np.abs(span).max())
+    assert np.mean(sums[True] > 1.0) > 0.5  # metres off the parents' sum

@@ -280,3 +280,15 @@ def test_refusals_name_the_bad_argument():
         decision_crowding(d, "furthest")
     with pytest.raises(ValueError, match="^empty population$"):
         elite_index(np.array([]), np.array([], dtype=int), 20.0)
+
+
+def test_population_crowding_of_an_empty_population_is_three_empty_arrays():
+    out = population_crowding(
+        np.zeros(0, dtype=np.int64),
+        np.zeros((0, 8, 3)),
+        np.zeros(0, dtype=np.int64),
+        np.zeros(0),
+        OptimizerSettings(),
+        np.random.default_rng(0),
+    )
+    assert [a.shape for a in out] == [(0,), (0,), (0,)]

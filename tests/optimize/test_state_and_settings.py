@@ -86,3 +86,62 @@ def test_configured_preset_switches_override_the_preset():
     )
     s = OptimizerSettings.from_config(config)
     assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == ("per_pair", False, 0.0)
+
+
+_PROBABILITIES = (
+    "crossover_probability",
+    "mutation_probability",
+    "sbx_prob_var",
+    "sbx_prob_swap",
+    "count_step_prob",
+)
+
+
+@pytest.mark.parametrize("name", _PROBABILITIES)
+def test_a_probability_setting_is_refused_outside_zero_to_one(name):
+    for value in (0.0, 1.0):
+        OptimizerSettings(**{name: value})  # the closed interval
+    for value in (-1e-12, 1.0 + 1e-12, 1.5):
+        with pytest.raises(ValueError, match=rf"^{name} must lie in \[0, 1\]$"):
+            OptimizerSettings(**{name: value})
+
+
+@pytest.mark.parametrize(
+    ("changes", "sentence"),
+    [
+        ({"mutation_gene_prob": 1.5}, "mutation_gene_prob must lie in [0, 1] or be None"),
+        ({"mutation_gene_prob": -0.1}, "mutation_gene_prob must lie in [0, 1] or be None"),
+        ({"count_min": 0}, "need 1 <= count_min <= count_max"),
+        ({"count_min": 5, "count_max": 4}, "need 1 <= count_min <= count_max"),
+        ({"population": 1}, "population must be at least 2"),
+        ({"generations": -1}, "generations and duplicate_retries must be non-negative"),
+        ({"duplicate_retries": -1}, "generations and duplicate_retries must be non-negative"),
+        ({"eta_crossover": -0.5}, "eta_crossover, eta_mutation and blx_alpha must be non-negative"),
+        ({"eta_mutation": -0.5}, "eta_crossover, eta_mutation and blx_alpha must be non-negative"),
+        ({"blx_alpha": -0.5}, "eta_crossover, eta_mutation and blx_alpha must be non-negative"),
+        (
+            {"mutation": "per_child"},
+            "mutation must be one of ('per_pair', 'per_gene'), got 'per_child'",
+        ),
+    ],
+)
+def test_each_impossible_setting_is_refused_with_its_sentence(changes, sentence):
+    with pytest.raises(ValueError) as err:
+        OptimizerSettings(**changes)
+    assert str(err.value) == sentence
+
+
+def test_the_limits_of_the_settings_are_allowed():
+    """Each limit is inclusive: the refusals above start just past it."""
+    OptimizerSettings(mutation_gene_prob=1.0)
+    OptimizerSettings(mutation_gene_prob=0.0)
+    OptimizerSettings(count_min=1, count_max=1)
+    OptimizerSettings(population=2, generations=0, duplicate_retries=0)
+    OptimizerSettings(eta_crossover=0.0, eta_mutation=0.0, blx_alpha=0.0)
+    OptimizerSettings(eta_crossover=0.5, eta_mutation=0.5, blx_alpha=0.5)
+
+
+def test_an_unknown_preset_is_refused_with_its_sentence():
+    with pytest.raises(ValueError) as err:
+        OptimizerSettings.preset("fast")
+    assert str(err.value) == "unknown preset 'fast' (use 'paper' or 'robust')"

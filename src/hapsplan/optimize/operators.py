@@ -445,19 +445,16 @@ def crossover_pairs(
         order_all[:, 1] = np.where(single & (nearest == 1), 0, 1)
         lsa = _linear_sum_assignment()
         for k in np.flatnonzero(~single | (c_l > 2)).tolist():
-            n_a, n_b = int(c_s[k]), int(c_l[k])
-            if n_a == 0:
-                order = align_positions(z_s[k, :0], z_l[k, :n_b], "hungarian", rng)
-            else:
-                # linear_sum_assignment returns the rows sorted: its columns are in row order
-                order = nearest[k : k + 1] if single[k] else lsa(cost_all[k, :n_a, :n_b])[1]
-                if n_b > n_a:
-                    unmatched = np.ones(n_b, dtype=bool)
-                    unmatched[order] = False
-                    rest = slot_idx[:n_b][unmatched]
-                    if rest.size > 1:
-                        rest = rng.permutation(rest)
-                    order = np.concatenate([order, rest])
+            n_a, n_b = int(c_s[k]), int(c_l[k])  # n_a >= count_min >= 1
+            # linear_sum_assignment returns the rows sorted: its columns are in row order
+            order = nearest[k : k + 1] if single[k] else lsa(cost_all[k, :n_a, :n_b])[1]
+            if n_b > n_a:
+                unmatched = np.ones(n_b, dtype=bool)
+                unmatched[order] = False
+                rest = slot_idx[:n_b][unmatched]
+                if rest.size > 1:
+                    rest = rng.permutation(rest)
+                order = np.concatenate([order, rest])
             order_all[k, :n_b] = order
         x_l_al = np.take_along_axis(x_l, order_all[..., None], axis=1)
         x_l_al[slot_idx[None, :] >= c_l[:, None]] = 0.0
