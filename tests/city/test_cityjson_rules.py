@@ -272,6 +272,9 @@ def test_a_surface_with_a_hole_and_a_non_convex_outline_by_area(tmp_path):
         ({"CityObjects": {"A": {"type": "Building", "geometry": [
             {"type": "MultiSurface", "lod": 1, "boundaries": [[[0, 1, -1]]]}]}}},
          "has a surface that indexes a vertex that does not exist"),
+        ({"CityObjects": {"A": {"type": "Building", "geometry": [
+            {"type": "MultiSurface", "lod": 1, "boundaries": [[[0, 1, 8]]]}]}}},
+         "has a surface that indexes a vertex that does not exist"),  # one past the last
         ({"metadata": {}}, "names no metadata.referenceSystem (give its crs)"),
     ],
 )  # fmt: skip
@@ -346,3 +349,15 @@ def test_the_content_sniff_reads_the_first_4_kib_only(tmp_path):
     latin = tmp_path / "latin.json"
     latin.write_bytes(b'{"name": "Caf\xe9", ' + tag.encode() + b"}")
     assert is_cityjson(latin)
+
+
+def test_a_city_object_that_is_no_object_is_ignored_like_an_unknown_type(tmp_path):
+    """A CityObjects entry that is a list or a number (not a JSON object) is set aside with
+    the objects of no known type; the buildings beside it load."""
+    doc = Doc()
+    doc.add("A", "Building", [solid(doc.box(X0, Y0, X0 + 10, Y0 + 10, 0, 5))])
+    doc.objects["junk"] = [1, 2, 3]
+    doc.objects["n"] = 7
+    scene = load_cityjson(doc.write(tmp_path / "junk.json"))
+    assert scene.load_report.loaded == 1 and len(scene.faces) == 12
+    assert scene.vertices_enu_m[:, 2].max() == pytest.approx(5.0, abs=1e-4)  # curvature

@@ -303,3 +303,41 @@ def test_one_ground_triangle_either_side_of_the_10_degree_limit(slope_deg, flat)
     v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, s], [0.0, 1.0, 0.0]])
     got = ground_faces(v, np.array([[0, 1, 2]]), np.array([False]))
     assert got.tolist() == [flat]
+
+
+def test_a_rotated_raster_puts_each_pixel_centre_where_its_geotransform_says(tmp_path):
+    """A geotransform with rotation terms (``b``, ``d`` non-zero: rows and columns not
+    along east and north): each node is the pixel centre ``(a c + b r + c0, d c + e r +
+    f0)`` in the raster's CRS, through pyproj to the city frame."""
+    from affine import Affine
+
+    x0, y0 = _origin_utm()
+    transform = (
+        Affine.translation(x0 - 8.0, y0 + 9.0) * Affine.rotation(-30.0) * Affine.scale(RES, -RES)
+    )
+    assert transform.b != 0.0 and transform.d != 0.0
+    z = np.arange(12, dtype=np.float32).reshape(3, 4) + 20.0
+    path = tmp_path / "rot.tif"
+    with rasterio.open(
+        path, "w", driver="GTiff", height=3, width=4, count=1, dtype="float32",
+        transform=transform, crs=CRS, nodata=-9999.0,
+    ) as ds:  # fmt: skip
+        ds.write(z, 1)
+    t = load_dem(path, ORIGIN)
+    cols, rows = np.meshgrid(np.arange(4) + 0.5, np.arange(3) + 0.5)
+    c, r = cols.ravel(), rows.ravel()
+    x = transform.a * c + transform.b * r + transform.c
+    y = transform.d * c + transform.e * r + transform.f
+    lon, lat = pyproj.Transformer.from_crs(CRS, "EPSG:4326", always_xy=True).transform(x, y)
+    np.testing.assert_allclose(t.vertices_enu_m, _topo(lat, lon, z.ravel()), rtol=0, atol=1e-6)
+
+
+def test_two_by_two_pixels_are_enough(tmp_path):
+    """The smallest raster read: one square of four nodes, two triangles."""
+    path, *_ = _write(tmp_path / "two.tif", [[1.0, 2.0], [3.0, 4.0]])
+    t = load_dem(path, ORIGIN)
+    assert t.vertices_enu_m.shape == (4, 3) and t.faces.shape == (2, 3)
+    for shape in ((1, 2), (2, 1)):
+        path, *_ = _write(tmp_path / f"{shape}.tif", np.zeros(shape))
+        with pytest.raises(CityError, match="has fewer than 2 x 2 pixels over the city"):
+            load_dem(path, ORIGIN)

@@ -91,6 +91,12 @@ def test_from_footprints_sentences(polys, heights, base, message):
     assert str(exc.value) == message
 
 
+def test_from_footprints_names_its_source_when_the_origin_is_impossible():
+    with pytest.raises(CityError) as exc:
+        City.from_footprints([box(0, 0, 1, 1)], [1.0], [91.0, 0.0, 0.0], source="blocks.geojson")
+    assert str(exc.value) == "blocks.geojson: origin_lla must be finite (lat_deg, lon_deg, h_m)"
+
+
 def test_walls_and_roofs_have_the_areas_of_the_footprints():
     """Wall area = ring length x height, roof area = footprint area, per prism (shapely)."""
     courtyard = Polygon(

@@ -100,3 +100,57 @@ def test_a_low_plate_either_side_of_the_10_degree_limit(slope_deg, footprints):
     plate = np.array([[0, 0, 0], [5, 0, s], [0, 5, 0]], float)
     v, f = _merge(_ground(), (plate, np.array([[0, 1, 2]])))
     assert len(mesh_footprints(v, f, np.zeros(len(f), bool), [])[0]) == footprints
+
+
+def test_a_tower_in_the_notch_of_an_l_shaped_building_is_not_part_of_its_height():
+    """Each footprint's base and height come from the triangles over the footprint itself,
+    not from those within its bounding box: a 60 m tower standing in the notch of a 10 m
+    L-shaped block (inside the block's bounding box, apart from it) leaves the block 10 m."""
+    block = _merge(_box(0, 0, 30, 10, 0, 10), _box(0, 10, 10, 30, 0, 10))
+    tower = _box(18, 18, 26, 26, 0, 60)
+    v, f = _merge(_ground(), block, tower)
+    fps, base, height = mesh_footprints(v, f, np.zeros(len(f), bool), [])
+    assert len(fps) == 2
+    by_area = {round(p.area): h for p, h in zip(fps, height, strict=True)}
+    assert by_area == {500: pytest.approx(10.0), 64: pytest.approx(60.0)}
+    np.testing.assert_allclose(base, 0.0, atol=1e-12)
+
+
+def test_a_shadow_geos_cannot_union_exactly_is_unioned_on_a_fine_grid(monkeypatch):
+    """Where GEOS's floating-point overlay fails, the union is taken again on a 0.1 mm grid:
+    the same footprints, to that grid."""
+    import shapely
+
+    real = shapely.union_all
+    calls = []
+
+    def union_all(geoms, grid_size=None, **kwargs):
+        calls.append(grid_size)
+        if grid_size is None:
+            raise shapely.errors.GEOSException("TopologyException: side location conflict")
+        return real(geoms, grid_size=grid_size, **kwargs)
+
+    monkeypatch.setattr(shapely, "union_all", union_all)
+    v, f = _merge(_ground(), _box(0, 0, 10, 20, 2, 12))
+    notes: list[str] = []
+    fps, base, height = mesh_footprints(v, f, np.zeros(len(f), bool), notes)
+    assert calls == [None, 1e-4] and notes == []
+    assert len(fps) == 1 and fps[0].area == pytest.approx(200.0, abs=1e-6)
+    np.testing.assert_allclose([base[0], height[0]], [2.0, 10.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("case", ["too many", "ground only", "no area"])
+def test_each_way_to_no_footprints_returns_empty_arrays(case, monkeypatch):
+    from hapsplan.city import shadow
+
+    if case == "too many":
+        monkeypatch.setattr(shadow, "_MAX_SHADOW_TRIANGLES", 1)
+        v, f = _box(0, 0, 10, 20, 2, 12)
+    elif case == "ground only":
+        v, f = _ground()
+    else:  # a sliver: walls whose shadow has no area above the minimum
+        v, f = _merge(_ground(), _box(0, 0, 1e-7, 10, 0, 10))
+    notes: list[str] = []
+    fps, base, height = shadow.mesh_footprints(v, f, np.zeros(len(f), bool), notes)
+    assert fps == () and base.shape == (0,) and height.shape == (0,)
+    assert len(notes) == 1 and notes[0].startswith("no footprints derived")

@@ -253,7 +253,6 @@ class GroundModel:
         v = np.asarray(vertices_enu_m, dtype=np.float64).reshape(-1, 3)
         f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         g = np.asarray(ground_face, dtype=bool).reshape(-1)
-        self._v = v
         self._ground_tri = v[f[g]]
         self.top_m = float(v[:, 2].max()) + _CAST_HEADROOM_M if len(v) else 0.0
         # (scene, mesh) pairs: each Embree mesh must live as long as its scene.
