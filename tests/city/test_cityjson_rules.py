@@ -361,3 +361,15 @@ def test_a_city_object_that_is_no_object_is_ignored_like_an_unknown_type(tmp_pat
     scene = load_cityjson(doc.write(tmp_path / "junk.json"))
     assert scene.load_report.loaded == 1 and len(scene.faces) == 12
     assert scene.vertices_enu_m[:, 2].max() == pytest.approx(5.0, abs=1e-4)  # curvature
+
+
+def test_a_geometry_without_a_lod_is_none_of_lod1_or_lod2(tmp_path):
+    """A geometry that names no ``lod`` (CityJSON requires one) is not read: its object is
+    skipped with the others that have no LoD1 or LoD2 geometry."""
+    doc = Doc()
+    doc.add("A", "Building", [solid(doc.box(X0, Y0, X0 + 10, Y0 + 10, 0, 5))])
+    bare = solid(doc.box(X0 + 30, Y0, X0 + 40, Y0 + 10, 0, 8))
+    del bare["lod"]
+    doc.add("B", "Building", [bare])
+    rep = load_cityjson(doc.write(tmp_path / "nolod.json")).load_report
+    assert rep.loaded == 1 and rep.skipped == {"no LoD1/LoD2 geometry": 1}

@@ -159,3 +159,11 @@ def test_binary_ply_with_bad_indices_is_one_sentence(tmp_path, one_sentence):
     with pytest.raises(CityError, match="face indices outside") as exc:
         read_mesh_file(path)
     one_sentence(exc, "bad_index.ply")
+
+
+def test_a_mesh_with_a_non_finite_vertex_is_one_exact_sentence(tmp_path):
+    path = tmp_path / "nan.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n")
+    with pytest.raises(CityError) as exc:
+        read_mesh_file(path)
+    assert str(exc.value) == f"city file {path} has non-finite vertex coordinates"

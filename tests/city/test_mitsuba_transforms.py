@@ -68,6 +68,12 @@ def _rect(tmp_path: Path, steps: str, defaults: str = "") -> np.ndarray:
         ),
         # looking east with the default up (+z): x -> north, y -> up, z -> east
         ('<lookat origin="1 2 3" target="5 2 3"/>', RECT[:, [2, 0, 1]] + [1, 2, 3]),
+        # the same with the local z axis in use (2 m along it: 2 m east) and an up vector
+        # that is not of unit length (the frame is normalised)
+        (
+            '<translate z="2"/><lookat origin="1 2 3" target="5 2 3" up="0 0 5"/>',
+            (RECT + [0, 0, 2])[:, [2, 0, 1]] + [1, 2, 3],
+        ),
     ],
 )
 def test_transform_steps_by_hand(tmp_path, steps, expected):
