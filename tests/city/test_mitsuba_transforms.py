@@ -48,6 +48,7 @@ def _rect(tmp_path: Path, steps: str, defaults: str = "") -> np.ndarray:
         ('<scale value="2 3 4"/>', RECT * [2, 3, 4]),
         ('<scale x="3"/>', RECT * [3, 1, 1]),
         ('<scale y="5"/>', RECT * [1, 5, 1]),
+        ('<rotate z="1"/>', RECT),  # no angle: Mitsuba's default of 0 degrees
         (
             '<matrix value="1 0 0 5  0 1 0 6  0 0 1 7  0 0 0 1"/>',
             RECT + [5, 6, 7],
