@@ -107,3 +107,24 @@ def test_a_reader_that_goes_away_ends_the_command_quietly():
     stderr = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 1
     assert stderr == ""
+
+
+def test_the_console_script_runs_main_and_leaves_the_final_collections_out(monkeypatch):
+    """``hapsplan`` (and ``python -m hapsplan``) is :func:`hapsplan.cli.entry`: main's exit
+    status, with the process's objects frozen so that the interpreter's final garbage
+    collections do not walk them."""
+    import gc
+    from importlib.metadata import entry_points
+
+    from hapsplan import cli
+
+    (script,) = [e for e in entry_points(group="console_scripts") if e.name == "hapsplan"]
+    assert script.value == "hapsplan.cli:entry"
+    monkeypatch.setattr(cli, "main", lambda argv=None: 7)
+    try:
+        assert cli.entry() == 7
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    done = subprocess.run([sys.executable, "-m", "hapsplan", "--version"], capture_output=True)
+    assert done.returncode == 0 and done.stdout.startswith(b"hapsplan ")

@@ -1,5 +1,5 @@
 """``python -m hapsplan`` runs the command-line interface."""
 
-from hapsplan.cli import main
+from hapsplan.cli import entry
 
-raise SystemExit(main())
+raise SystemExit(entry())

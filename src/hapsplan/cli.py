@@ -524,7 +524,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hapsplan`` console script."""
+    """The ``hapsplan`` command line: parse ``argv`` (default: ``sys.argv``), run the
+    command, return its exit status (:func:`entry` is the console script)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -546,5 +547,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
 
 
+def entry() -> int:
+    """Entry point of the ``hapsplan`` console script and of ``python -m hapsplan``.
+
+    :func:`main`, after which the process ends without its interpreter's final garbage
+    collections: ``gc.freeze`` leaves everything it holds to the operating system. Those
+    collections walk every object of numpy, matplotlib and the run's arrays, about 0.1 s of a
+    run with figures; every file is written and closed by then, and the ``atexit`` handlers
+    still run.
+    """
+    code = main()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    raise SystemExit(entry())
