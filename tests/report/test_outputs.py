@@ -214,6 +214,16 @@ def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib(
         report.no_such_name  # noqa: B018
 
 
+def test_the_package_exports_the_names_of_its_outputs_module_and_each_resolves():
+    """The lazily loaded names of ``hapsplan.report`` are exactly those of
+    ``hapsplan.report.outputs`` (the two lists are kept in step here), each the same object."""
+    from hapsplan.report import outputs
+
+    assert report.__all__ == outputs.__all__
+    for name in report.__all__:
+        assert getattr(report, name) is getattr(outputs, name)
+
+
 def test_a_command_line_run_forks_its_figure_worker_and_draws_what_this_process_draws(
     tmp_path,
 ):
