@@ -212,6 +212,16 @@ def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib(
     assert out == ["True", fork, "True", "True", "True", "spawn"]
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         report.no_such_name  # noqa: B018
+    # a second thread (here a Python one; native ones count too) rules the fork out
+    threaded = (
+        "import threading, time, hapsplan.report.workers as w; "
+        "threading.Thread(target=time.sleep, args=(1,), daemon=True).start(); "
+        "print(w.start_method())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", threaded], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    assert out == "spawn"
 
 
 def test_the_package_exports_the_names_of_its_outputs_module_and_each_resolves():

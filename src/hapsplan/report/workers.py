@@ -96,10 +96,14 @@ def default_figure_workers() -> int:
 
 def start_method() -> str:
     """How worker processes are started here: ``"fork"`` on Linux from a process with one
-    thread that has not imported numpy (nothing in it that a fork would break), else
-    ``"spawn"``."""
+    thread (native threads counted, ``/proc/self/task``) that has not imported numpy
+    (nothing in it that a fork would break), else ``"spawn"``."""
     if sys.platform.startswith("linux") and "numpy" not in sys.modules:
-        if threading.active_count() == 1:
+        try:
+            threads = len(os.listdir("/proc/self/task"))
+        except OSError:
+            threads = threading.active_count()
+        if threads == 1:
             return "fork"
     return "spawn"
 
