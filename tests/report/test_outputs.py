@@ -194,7 +194,6 @@ def test_workers_closed_before_any_figure_is_asked_for_are_ended_at_once(run, tm
 def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib():
     """The package's names load on first use, so that the command line can import the
     figure workers, and fork them, before numpy (one thread, nothing a fork would break)."""
-    import subprocess
     import sys
 
     code = (
@@ -205,11 +204,8 @@ def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib(
         "print(light, method, 'numpy' in sys.modules, callable(fig), "
         "'write_all' in dir(r), w.start_method())"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
-    ).stdout.split()
     fork = "fork" if sys.platform.startswith("linux") else "spawn"
-    assert out == ["True", fork, "True", "True", "True", "spawn"]
+    assert _python(code).split() == ["True", fork, "True", "True", "True", "spawn"]
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         report.no_such_name  # noqa: B018
     # a second thread (here a Python one; native ones count too) rules the fork out
@@ -218,10 +214,17 @@ def test_the_report_package_and_its_workers_import_neither_numpy_nor_matplotlib(
         "threading.Thread(target=time.sleep, args=(1,), daemon=True).start(); "
         "print(w.start_method())"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", threaded], capture_output=True, text=True, check=True
-    ).stdout.strip()
-    assert out == "spawn"
+    assert _python(threaded).strip() == "spawn"
+
+
+def _python(code: str) -> str:
+    """What a fresh interpreter prints running ``code``."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
 
 
 def test_the_package_exports_the_names_of_its_outputs_module_and_each_resolves():
