@@ -276,7 +276,7 @@ def test_record_counts_match_the_per_count_formulas():
 
 def test_survivors_front_indices_are_their_sort_among_themselves():
     from hapsplan.optimize import OptimizerSettings, fast_non_dominated_sort
-    from hapsplan.optimize.selection import _environmental_selection, environmental_selection
+    from hapsplan.optimize.selection import environmental_selection, survivors_and_fronts
 
     settings = OptimizerSettings.preset("paper", population=20, generations=5)
     gen = np.random.default_rng(4)
@@ -291,7 +291,7 @@ def test_survivors_front_indices_are_their_sort_among_themselves():
             f1[gen.random(q) < 0.1] = np.nan
         z = gen.random((q, 8, 3))
         seed = int(gen.integers(0, 2**31))
-        keep, rescued, ranks = _environmental_selection(
+        keep, rescued, ranks = survivors_and_fronts(
             f1, counts, z, n_survive, settings, np.random.default_rng(seed)
         )
         rescued_seen += rescued

@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 
 from hapsplan.optimize.operators import crossover_pairs, mutate_population, normalise_to_box
 from hapsplan.optimize.selection import (
-    _environmental_selection,
     crossover_assignment,
     duplicate_mask,
     elite_index,
@@ -20,6 +19,7 @@ from hapsplan.optimize.selection import (
     ibts,
     nan_to_inf,
     population_crowding,
+    survivors_and_fronts,
 )
 from hapsplan.optimize.settings import OptimizerSettings
 from hapsplan.optimize.state import GenerationRecord, OptimizationResult, OptimizerState
@@ -383,7 +383,7 @@ class ASDNSGA2:
         pool_pos = np.concatenate([pos, off_pos])
         pool_f1 = np.concatenate([f1, off_f1])
         pool_z = np.concatenate([z, self._dist_coords(off_pos)])  # parents' z is known
-        keep, rescued, new_ranks = _environmental_selection(
+        keep, rescued, new_ranks = survivors_and_fronts(
             pool_f1, pool_counts, pool_z, s.population, s, rng
         )
         stats["elite_rescued"] = rescued

@@ -524,13 +524,13 @@ def environmental_selection(
     elite_rescued : bool
         Whether the elite guard had to intervene.
     """
-    selected, rescued, _ = _environmental_selection(
+    selected, rescued, _ = survivors_and_fronts(
         f1, counts, positions_dist, n_survive, settings, rng
     )
     return selected, rescued
 
 
-def _environmental_selection(
+def survivors_and_fronts(
     f1: ArrayLike,
     counts: ArrayLike,
     positions_dist: ArrayLike,
@@ -538,7 +538,8 @@ def _environmental_selection(
     settings: OptimizerSettings,
     rng: np.random.Generator,
 ) -> tuple[NDArray[np.int64], bool, NDArray[np.int64]]:
-    """:func:`environmental_selection`, and the survivors' front indices among themselves.
+    """:func:`environmental_selection`, and the survivors' front indices among themselves
+    (the engine keeps them for its next step).
 
     The survivors are whole fronts ``1 .. k-1`` of the pool and part of front ``k`` (or, when
     the elite is rescued, part of front 1, where the elite lies): every dominator of a
