@@ -177,3 +177,24 @@ def test_error_models_come_from_the_configuration():
     haps = build.link_error_models(config.errors.haps)
     assert haps.los == Gaussian(3.0) and haps.nlos == PAPER_TABLE_I["haps"].nlos
     assert build.link_error_models(config.errors.satellite) == PAPER_TABLE_I["satellite"]
+
+
+def test_the_memo_keeps_its_newest_entries_and_answers_the_same_after_eviction(monkeypatch):
+    """The objective memo drops its oldest entries beyond its limit (as the HAPS LOS cache
+    does, through the same helper); a candidate evaluated again after its entry is gone
+    gets the same value."""
+    from hapsplan import scenario as scenario_module
+
+    city = City.from_footprints([shapely.box(-60.0, -300.0, -10.0, 300.0)], [120.0], ORIGIN)
+    rx = np.array([[0.0, -100.0, 1.5], [0.0, 0.0, 1.5], [0.0, 100.0, 1.5]])
+    sats = NominalConstellation.gps24().at(EPOCH)
+    sc = Scenario(city=city, receivers_enu_m=rx, satellites=(sats,), region=HapsRegion(ORIGIN))
+    monkeypatch.setattr(scenario_module, "_MEMO_MAX", 2)
+    enu = sc.haps_lla_to_region_enu(HAPS_LLA)  # (3, 3)
+    first = [sc.mean_crlb_m(enu[k : k + 1][None])[0] for k in range(3)]
+    memo = sc._objective_memo
+    assert len(memo) == 2  # the first candidate is gone, the last two stay, in order
+    assert list(memo.values()) == first[1:]
+    assert sc.mean_crlb_m(enu[0:1][None])[0] == first[0]
+    scenario_module._drop_oldest(d := {1: "a", 2: "b", 3: "c"}, 1)
+    assert d == {3: "c"}

@@ -83,6 +83,12 @@ def _norm_last_axis(d: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.sqrt((x * x + y * y) + z * z)
 
 
+def _drop_oldest(memo: dict, limit: int) -> None:
+    """Remove the oldest entries (dicts keep insertion order) until ``limit`` are left."""
+    while len(memo) > limit:
+        del memo[next(iter(memo))]
+
+
 def _row_keys(*arrays: NDArray[Any]) -> list[bytes]:
     """``[a[i].tobytes() + b[i].tobytes() + ... for i]`` of arrays with one first axis, at once.
 
@@ -624,8 +630,7 @@ class Scenario:
                         strict=True,
                     )
                 )
-                while len(cache) > limit:
-                    del cache[next(iter(cache))]  # oldest first
+                _drop_oldest(cache, limit)
         if repeats:
             los[repeats] = los[[first[keys[a]] for a in repeats]]
         return los
@@ -780,16 +785,16 @@ class Scenario:
         # Cached geometry is built here, once, before any worker thread needs it.
         _ = self._satellite_sums, self._receiver_up_city, self._region_to_city
         _ = self.clock_groups, self._los_cache, self._slot_frames, self._satellite_planes
-        if chunk_fn != self._crlb_chunk or self.clock_groups[2] > 1:  # bound methods: ==
+        # the plain CRLB (one clock): per-slot planes of the active slots only
+        plain = chunk_fn == self._crlb_chunk and self.clock_groups[2] == 1  # bound methods: ==
+        if not plain:
             _ = self._satellite_system_sums
         links_per_cand = self.n_receivers * max(n_slots, 1)
         step = max(1, _LINKS_PER_CHUNK // links_per_cand)
         n_chunks = -(-n_cand // step)
-        threads = self.city.engine.n_threads if n_slots else 1
-        if chunk_fn == self._crlb_chunk and self.clock_groups[2] == 1:
-            # Geometry and Fisher sums of active slots only are a small share: a chunk casts
-            # its new rays in one call, split over the threads there.
-            threads = 1
+        # Geometry and Fisher sums of active slots only are a small share of the plain CRLB:
+        # a chunk casts its new rays in one call, split over the threads there.
+        threads = self.city.engine.n_threads if n_slots and not plain else 1
         if threads > 1 and n_cand * links_per_cand >= _PARALLEL_MIN_LINKS:
             # Candidates are independent: chunks of them run whole (geometry, rays, Fisher
             # sums, CRLB) on both cores; each chunk's rays are cast on its own thread.
@@ -922,8 +927,7 @@ class Scenario:
             new = self.aggregate_over_epochs(batch(haps[todo], act[todo]).mean(axis=-1))
             out[todo] = new
             memo.update(zip([keys[c] for c in todo], new.tolist(), strict=True))
-            while len(memo) > _MEMO_MAX:
-                del memo[next(iter(memo))]  # oldest first
+            _drop_oldest(memo, _MEMO_MAX)
         return out
 
     @cached_property
