@@ -205,8 +205,9 @@ def test_ground_triangles_are_named_or_flat_and_low():
     assert ground_faces(v, np.zeros((0, 3), int), np.zeros(0, bool)).shape == (0,)
 
 
-def test_a_building_stands_on_the_lowest_terrain_under_it():
-    # a plane z = 10 + 0.1 x with one node pushed 4 m down inside the first footprint
+def _sunken_plane():
+    """The plane z = 10 + 0.1 x on a 10 m grid from -20 to 20 m, its node at (0, 0) pushed
+    4 m down: the terrain mesh and its ground model."""
     xs = np.arange(-20.0, 21.0, 10.0)
     gx, gy = np.meshgrid(xs, xs)
     z = 10.0 + 0.1 * gx
@@ -216,8 +217,12 @@ def test_a_building_stands_on_the_lowest_terrain_under_it():
     a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     f = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
-    terrain = TerrainMesh(v, f, ORIGIN, "plane")
-    ground = GroundModel(v, f, np.ones(len(f), bool))
+    return TerrainMesh(v, f, ORIGIN, "plane"), GroundModel(v, f, np.ones(len(f), bool))
+
+
+def test_a_building_stands_on_the_lowest_terrain_under_it():
+    # the sunken node lies inside the first footprint
+    terrain, ground = _sunken_plane()
     fps = [box(-3, -3, 3, 3), box(12, -2, 18, 2), box(100, 100, 110, 110)]
     base = footprint_base_m(fps, ground, terrain)
     assert base[0] == pytest.approx(6.0, abs=1e-12)  # the sunken node inside
@@ -263,18 +268,7 @@ def test_the_window_holds_exactly_the_touched_pixels_and_one_more(tmp_path, boun
 
 
 def test_only_terrain_nodes_inside_a_footprint_lower_its_base():
-    # the plane z = 10 + 0.1 x, one node at (0, 0) sunk 4 m, on a 10 m grid from -20 to 20
-    xs = np.arange(-20.0, 21.0, 10.0)
-    gx, gy = np.meshgrid(xs, xs)
-    z = 10.0 + 0.1 * gx
-    z[2, 2] -= 4.0
-    v = np.column_stack([gx.ravel(), gy.ravel(), z.ravel()])
-    idx = np.arange(25).reshape(5, 5)
-    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
-    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    f = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
-    terrain = TerrainMesh(v, f, ORIGIN, "plane")
-    ground = GroundModel(v, f, np.ones(len(f), bool))
+    terrain, ground = _sunken_plane()
     # a triangle whose bounding box holds the sunken node but which does not (x + y >= 1)
     tri = shapely.Polygon([(-5, 6), (6, 6), (6, -5)])
     # a footprint half beyond the terrain's east edge (x = 20): its western half stands on it

@@ -280,28 +280,47 @@ def test_the_crossover_type_switch_picks_the_operator(mode):
         assert copied < 0.25
 
 
+def _step_from_clones(seed: int, *, one_front: bool = False, **changes):
+    """One step from six clones (two HAPS each, on one point above the region) with
+    duplicates eliminated and one retry, ``changes`` to the settings: the step's record."""
+    s = OptimizerSettings(
+        population=6,
+        count_min=2,
+        count_max=2,
+        eliminate_duplicates=True,
+        duplicate_retries=1,
+        **changes,
+    )
+    opt = ASDNSGA2(_objective, REGION, s, seed=seed)
+    state = opt.initialize()
+    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
+    if one_front:
+        state.f1[:] = state.f1[0]  # clones: one front
+    return opt.step(state).history[-1]
+
+
+#: No crossover, every gene of every child mutated.
+_MUTATE_EVERY_GENE = {
+    "crossover_probability": 0.0,
+    "mutation": "per_gene",
+    "mutation_gene_prob": 1.0,
+}
+
+
 def test_records_add_up_over_duplicate_re_matings():
     """Clones on one point above the region, every pair crossed by SBX (the heuristic with
     thresholds of -1 assigns it to every parent of the single front; equal parents: the
     children are copies), no mutation: the first 6 children are projected onto one feasible
     point (12 HAPS moved); 5 of them duplicate the first and are re-mated once (3 more pairs
     by SBX, 12 more HAPS moved), after which the retry budget of 1 is spent and 5 are kept."""
-    s = OptimizerSettings(
-        population=6,
-        count_min=2,
-        count_max=2,
+    r = _step_from_clones(
+        14,
+        one_front=True,
         d_dec_threshold=-1.0,
         d_obj_threshold=-1.0,
         crossover_probability=1.0,
         mutation_probability=0.0,
-        eliminate_duplicates=True,
-        duplicate_retries=1,
     )
-    opt = ASDNSGA2(_objective, REGION, s, seed=14)
-    state = opt.initialize()
-    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
-    state.f1[:] = state.f1[0]  # clones: one front
-    r = opt.step(state).history[-1]
     assert (r.duplicates_replaced, r.duplicates_kept) == (5, 5)
     assert (r.crossover_children, r.sbx_children, r.projected_positions) == (12, 12, 24)
 
@@ -311,21 +330,7 @@ def test_mutated_children_add_up_over_duplicate_re_matings():
     mutated by a vanishing step (eta_m = 1e12: about 1e-12 of the box), which changes every
     child but keeps the clones within the duplicate tolerance: 6 children mutated and their
     12 HAPS projected, 5 re-mated (3 more pairs: 6 more mutated, 12 more HAPS), 5 kept."""
-    s = OptimizerSettings(
-        population=6,
-        count_min=2,
-        count_max=2,
-        crossover_probability=0.0,
-        mutation="per_gene",
-        mutation_gene_prob=1.0,
-        eta_mutation=1e12,
-        eliminate_duplicates=True,
-        duplicate_retries=1,
-    )
-    opt = ASDNSGA2(_objective, REGION, s, seed=15)
-    state = opt.initialize()
-    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
-    r = opt.step(state).history[-1]
+    r = _step_from_clones(15, eta_mutation=1e12, **_MUTATE_EVERY_GENE)
     assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == (5, 5, 12)
     assert (r.crossover_children, r.projected_positions) == (0, 24)
 
@@ -336,22 +341,7 @@ def test_the_duplicate_tolerance_is_the_settings(tol, expected):
     the ground): the children are duplicates within a tolerance of 1e-3 (box-normalised) but
     not within the default 1e-9."""
     extra = {} if tol is None else {"duplicate_tol": tol}
-    s = OptimizerSettings(
-        population=6,
-        count_min=2,
-        count_max=2,
-        crossover_probability=0.0,
-        mutation="per_gene",
-        mutation_gene_prob=1.0,
-        eta_mutation=1e6,
-        eliminate_duplicates=True,
-        duplicate_retries=1,
-        **extra,
-    )
-    opt = ASDNSGA2(_objective, REGION, s, seed=15)
-    state = opt.initialize()
-    state.positions[:] = state.positions[0, 0] + [0.0, 0.0, 50_000.0]
-    r = opt.step(state).history[-1]
+    r = _step_from_clones(15, eta_mutation=1e6, **_MUTATE_EVERY_GENE, **extra)
     assert (r.duplicates_replaced, r.duplicates_kept, r.mutated_children) == expected
 
 

@@ -59,33 +59,19 @@ def test_a_record_without_a_count_histogram_loads_with_an_empty_one():
     assert record.lowest_f1_by_count == _state().history[0].lowest_f1_by_count
 
 
-def test_configured_preset_switches_override_the_preset():
+@pytest.mark.parametrize(
+    ("preset", "switches"),
+    [
+        ("paper", {"mutation": "per_gene", "eliminate_duplicates": True, "count_step_prob": 0.25}),
+        ("robust", {"mutation": "per_pair", "eliminate_duplicates": False, "count_step_prob": 0.0}),
+    ],
+)
+def test_configured_preset_switches_override_the_preset(preset, switches):
     from hapsplan.config import RunConfig
 
-    config = RunConfig.model_validate(
-        {
-            "optimizer": {
-                "preset": "paper",
-                "mutation": "per_gene",
-                "eliminate_duplicates": True,
-                "count_step_prob": 0.25,
-            }
-        }
-    )
+    config = RunConfig.model_validate({"optimizer": {"preset": preset, **switches}})
     s = OptimizerSettings.from_config(config)
-    assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == ("per_gene", True, 0.25)
-    config = RunConfig.model_validate(
-        {
-            "optimizer": {
-                "preset": "robust",
-                "mutation": "per_pair",
-                "eliminate_duplicates": False,
-                "count_step_prob": 0.0,
-            }
-        }
-    )
-    s = OptimizerSettings.from_config(config)
-    assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == ("per_pair", False, 0.0)
+    assert (s.mutation, s.eliminate_duplicates, s.count_step_prob) == tuple(switches.values())
 
 
 _PROBABILITIES = (

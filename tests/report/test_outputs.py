@@ -15,6 +15,12 @@ from hapsplan.runner import run_experiment
 
 
 # ----------------------------------------------------------------------------- run outputs
+def _copy_run_files(run, folder: Path, names=("config.toml", "history.csv", "summary.json")):
+    """The run fixture's files ``names`` copied into ``folder``."""
+    for name in names:
+        (folder / name).write_bytes((run.dir / name).read_bytes())
+
+
 def test_write_all_writes_the_expected_files(run):
     stems = [*report.FIGURES]  # two epochs: fig_crlb_over_time included
     expected = {f"{s}.png" for s in stems}  # [output] formats: PNG by default
@@ -31,8 +37,7 @@ def test_write_all_writes_the_expected_files(run):
 def test_write_all_writes_the_formats_asked_for_and_the_report_names_them(run, tmp_path):
     output = run.scenario_config.output.model_copy(update={"formats": ["pdf"]})
     config = run.scenario_config.model_copy(update={"output": output})
-    for name in ("config.toml", "history.csv", "summary.json"):
-        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    _copy_run_files(run, tmp_path)
     written = report.write_all(tmp_path, scenario=run.scenario, summary=run.summary, config=config)
     figures = {p.name for p in written if p.name.startswith("fig_")}
     assert figures == {f"{s}.pdf" for s in report.FIGURES}
@@ -45,8 +50,7 @@ def test_write_all_writes_the_formats_asked_for_and_the_report_names_them(run, t
 def test_figures_drawn_by_worker_processes_from_the_run_folder(run, tmp_path):
     from hapsplan.report.workers import FigureWorkers
 
-    for name in ("config.toml", "history.csv", "summary.json"):
-        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    _copy_run_files(run, tmp_path)
     with FigureWorkers(tmp_path, 2) as workers:
         assert workers.ready(timeout=120)
         written = report.write_all(
@@ -84,8 +88,7 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
         # the workers run at the lowest priority, below the optimisation's
         assert workers._pool.submit(os.nice, 0).result(timeout=120) == min(19, os.nice(0) + 19)
         assert not list(tmp_path.glob("fig_*")), "an early figure was written before it was asked"
-        for name in ("history.csv", "summary.json"):
-            (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+        _copy_run_files(run, tmp_path, ("history.csv", "summary.json"))
         futures = workers.render(["fig_receivers_map", "fig_crlb_by_count_final"], ("png",), True)
         paths, png = futures["fig_receivers_map"].result(timeout=120)
         assert [Path(p).name for p in paths] == ["fig_receivers_map.png"]
@@ -117,8 +120,7 @@ def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draw
 
     from hapsplan.report.workers import FigureWorkers
 
-    for name in ("config.toml", "history.csv", "summary.json"):
-        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    _copy_run_files(run, tmp_path)
     workers = FigureWorkers(tmp_path, 1)
     processes = list(workers._pool._processes.values())
     try:
@@ -151,8 +153,7 @@ def test_a_ready_worker_and_the_run_share_the_figures(run, tmp_path):
     (pixel-identical)."""
     from hapsplan.report.workers import FigureWorkers
 
-    for name in ("config.toml", "history.csv", "summary.json"):
-        (tmp_path / name).write_bytes((run.dir / name).read_bytes())
+    _copy_run_files(run, tmp_path)
     stems = report.figure_stems(run.summary, run.history)
     with FigureWorkers(tmp_path, 1) as workers:
         workers._early["fig_receivers_map"].result(timeout=120)  # the worker is ready
@@ -183,7 +184,7 @@ def test_workers_closed_before_any_figure_is_asked_for_are_ended_at_once(run, tm
 
     from hapsplan.report.workers import FigureWorkers
 
-    (tmp_path / "config.toml").write_bytes((run.dir / "config.toml").read_bytes())
+    _copy_run_files(run, tmp_path, ("config.toml",))
     workers = FigureWorkers(tmp_path, 1)
     processes = list(workers._pool._processes.values())
     workers.close()
