@@ -197,10 +197,11 @@ def run_experiment(
         config = _absolute_paths(config)
         elapsed_before = 0.0
     workers = own_workers = None
-    if (config.output.figures or config.output.report) and figure_workers is not None:
+    draws = config.output.figures or config.output.report
+    if draws and figure_workers is not None:
         workers = figure_workers
         workers.run_dir = run_dir
-    elif config.output.figures or config.output.report:
+    elif draws:
         from hapsplan.report.workers import start_figure_workers
 
         # started first, from the configuration itself: their start-up (imports, their own
