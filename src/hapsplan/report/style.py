@@ -100,6 +100,10 @@ _RC = {
     "savefig.dpi": PNG_DPI,
     "figure.dpi": 100,
     "image.cmap": CRLB_CMAP,
+    # matplotlib's defaults "C0" spelled out (the first colour of its default cycle): the
+    # "Cn" form is looked up in the colour cycle on every use, for every tick and patch
+    "lines.color": "#1f77b4",
+    "patch.facecolor": "#1f77b4",
 }
 
 
