@@ -83,7 +83,7 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
     with figure_workers.FigureWorkers(tmp_path, 1) as workers:
         assert os.nice(0) == nice  # this process keeps its priority
         assert workers.early_formats == ("png", "pdf")
-        early = workers._early["fig_receivers_map"].result(timeout=120)
+        early = workers._early["fig_receivers_map"].result(timeout=120).figure
         assert sorted(early) == ["pdf", "png"]
         # the workers run at the lowest priority, below the optimisation's
         assert workers._pool.submit(os.nice, 0).result(timeout=120) == min(19, os.nice(0) + 19)
@@ -97,7 +97,7 @@ def test_the_worker_draws_the_receivers_map_early_and_writes_it_only_when_asked(
     # formats that config.toml does not name are drawn on request
     (tmp_path / "config.toml").write_text(to_commented_toml(run.scenario_config), encoding="utf-8")
     with figure_workers.FigureWorkers(tmp_path, 1) as workers:
-        assert sorted(workers._early["fig_receivers_map"].result(timeout=120)) == ["png"]
+        assert sorted(workers._early["fig_receivers_map"].result(timeout=120).figure) == ["png"]
         futures = workers.render(["fig_receivers_map"], ("png", "pdf"), True)
         paths, _ = futures["fig_receivers_map"].result(timeout=120)
         assert [Path(p).name for p in paths] == ["fig_receivers_map.png", "fig_receivers_map.pdf"]
@@ -146,17 +146,19 @@ def test_workers_not_ready_when_the_figures_are_due_are_stopped_and_the_run_draw
 
 
 def test_a_ready_worker_and_the_run_share_the_figures(run, tmp_path):
-    """A ready worker takes the figures from the front of the list (its early receivers
-    map first, then the other figures drawn from the scenario, the dearest), the run's
-    process from the back (the per-generation and per-count ones), each figure once; the
-    worker's files are those the run's process draws from the same summary and history
-    (pixel-identical)."""
+    """A ready worker without a helper takes the figures from the front of the list (its
+    early receivers map first, then the other figures drawn from the scenario, the
+    dearest), the run's process from the back (the per-generation and per-count ones),
+    each figure once; the worker's files are those the run's process draws from the same
+    summary and history (pixel-identical)."""
     from hapsplan.report.workers import FigureWorkers
 
     _copy_run_files(run, tmp_path)
     stems = report.figure_stems(run.summary, run.history)
-    with FigureWorkers(tmp_path, 1) as workers:
-        workers._early["fig_receivers_map"].result(timeout=120)  # the worker is ready
+    with FigureWorkers(tmp_path, 1, helper=False) as workers:
+        assert not workers.helper
+        early = workers._early["fig_receivers_map"].result(timeout=120)  # the worker is ready
+        assert (early.helper_pid, early.lanes) == (None, 1)
         share = workers.share(stems, ("png",), True)
         mine = []
         while (stem := share.take()) is not None:

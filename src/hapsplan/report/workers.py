@@ -25,10 +25,22 @@ and then takes them from the back, so that they are drawn on two CPUs. Workers n
 (a busy machine leaves them no idle CPU) take nothing until they are; the run's process
 draws what they do not take, as it does without workers, and ends them once every figure is
 drawn (``benchmarks/bench_full_run.py`` measures both).
+
+With fewer than :data:`MANY_CPUS` CPUs the one worker has a helper, on Linux: once its early
+figure is drawn, the worker forks a copy of itself, with its imports, scenario and fonts, in
+about a millisecond (a second worker started by the run would spend its own 0.5 s of imports
+on the CPU the first one needs). The fork is safe because the worker then runs one thread:
+its BLAS is limited to one (:data:`_ONE_THREAD`), and the ray casting, whose engine starts
+threads of its own, begins only after the fork, in the worker. Once ready, the worker takes
+every figure left in one task and shares it with its helper: the worker draws those that
+cast rays (:data:`RAY_CASTING_FIGURES`), the helper the others, so that the figures are
+drawn on two CPUs while the run's process writes the 3D view and the plan files and never
+imports matplotlib.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import multiprocessing
 import os
@@ -38,10 +50,11 @@ import threading
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 __all__ = [
     "EARLY_FIGURES",
+    "RAY_CASTING_FIGURES",
     "MIN_CPUS",
     "FigureShare",
     "FigureWorkers",
@@ -66,9 +79,23 @@ MANY_CPUS = 4
 #: CPU priority of the workers (``os.nice`` increment): the lowest.
 WORKER_NICE = 19
 
+#: Longest the run's process waits [s] for a worker with a helper that has its imports to
+#: take the figures (its scenario and first figure take about 0.4 s on an idle CPU), before
+#: it draws them itself, from the back, as without workers.
+HELPER_WAIT_S = 2.0
+
 #: Figures drawn from the scenario alone, so that a worker can draw them while the
 #: optimisation runs.
 EARLY_FIGURES = ("fig_receivers_map",)
+
+#: Figures that cast rays through the city (the run's HAPS links, the sky mask), drawn by a
+#: worker itself, never by its helper (:func:`_fork_helper`).
+RAY_CASTING_FIGURES = frozenset({"fig_crlb_maps", "fig_skyplot"})
+
+#: A worker's BLAS threads: one. It multiplies nothing larger than the receivers' 4 x 4
+#: Fisher matrices (below any BLAS's threading size, so its numbers are those of any
+#: thread count), and a process of one thread can fork its helper.
+_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 #: Per worker process: the run folder and its scenario, rebuilt on first need.
 _STATE: dict[str, Any] = {}
@@ -108,13 +135,17 @@ def start_method() -> str:
     return "spawn"
 
 
-def _warm_up(run_dir: str | None, nice: int, warm: Any, config: Any = None) -> None:
-    """Worker start-up: nice value raised to ``nice`` (if lower) and the imports, after which
-    the event ``warm`` is set (the worker now draws sooner than the run's process could,
-    which would start with these imports); then the scenario rebuilt from ``config`` (the
-    run's :class:`~hapsplan.config.RunConfig`; ``None``: the run folder's ``config.toml``)
-    with its satellite-only bound. The fonts are looked up by the first
-    figure, the early one (:data:`EARLY_FIGURES`) for the first worker to be ready.
+def _warm_up(
+    run_dir: str | None, nice: int, warm: Any, config: Any = None, helper: bool = False
+) -> None:
+    """Worker start-up: nice value raised to ``nice`` (if lower), BLAS limited to one thread
+    (:data:`_ONE_THREAD`) and the imports, after which the event ``warm`` is set (the worker
+    now draws sooner than the run's process could, which would start with these imports);
+    then the scenario rebuilt from ``config`` (the run's :class:`~hapsplan.config.RunConfig`;
+    ``None``: the run folder's ``config.toml``) with its satellite-only bound. The fonts are
+    looked up by the first figure, the early one (:data:`EARLY_FIGURES`) for the first
+    worker to be ready. With ``helper``, the bound casts rays, so it waits for the helper's
+    fork after that first figure (:func:`_render_early`).
 
     Workers ignore Ctrl-C (SIGINT reaches the whole process group): the run stops them and
     reports the interruption in one line, as it does without workers.
@@ -122,6 +153,8 @@ def _warm_up(run_dir: str | None, nice: int, warm: Any, config: Any = None) -> N
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(os, "nice") and os.nice(0) < nice:  # on Linux it was started at that priority
         os.nice(nice - os.nice(0))
+    if "numpy" not in sys.modules:  # read by BLAS when numpy loads it
+        os.environ.update(_ONE_THREAD)
     for module in _PRELOAD:
         importlib.import_module(module)
     warm.set()
@@ -129,10 +162,16 @@ def _warm_up(run_dir: str | None, nice: int, warm: Any, config: Any = None) -> N
         _STATE["run_dir"] = run_dir
     if config is not None:
         _STATE["config"] = config
-    _ = _scenario().satellite_only_crlb_m  # the maps' first need, computed once here
+    _STATE["helper_wanted"] = bool(helper)
+    scenario = _scenario()
+    if not helper:
+        _ = scenario.satellite_only_crlb_m  # the maps' first need, computed once here
 
 
 def _scenario():
+    prepare = _STATE.pop("prepare", None)
+    if prepare is not None:  # computing the satellite-only bound: used once it has
+        prepare.join()
     if "scenario" not in _STATE:
         from hapsplan import rundir
         from hapsplan.config import load_config
@@ -164,9 +203,25 @@ def _figure(stem: str, run_dir: str | None = None):
     return report.build_figure(stem, scenario, summary, history, roi_lla=roi, simulation=simulation)
 
 
-def _render_early(stem: str, formats: Sequence[str]) -> dict[str, bytes]:
-    """Draw a figure of :data:`EARLY_FIGURES` into memory, as PNG and each of ``formats``;
-    nothing is written."""
+class Early(NamedTuple):
+    """What a worker's early task gives: the figure, and the worker's helper if it has one."""
+
+    #: the figure's bytes by format (``"png"`` always)
+    figure: dict[str, bytes]
+    #: the process id of the worker's helper (:func:`_fork_helper`), ``None`` without one
+    helper_pid: int | None
+
+    @property
+    def lanes(self) -> int:
+        """Processes that draw this worker's figures: 2 with its helper, else 1."""
+        return 1 if self.helper_pid is None else 2
+
+
+def _render_early(stem: str, formats: Sequence[str]) -> Early:
+    """Draw a figure of :data:`EARLY_FIGURES` into memory, as PNG and each of ``formats``
+    (nothing is written); then, for a worker started with a helper, fork the helper
+    (:func:`_fork_helper`) and start computing the satellite-only bound in a thread
+    (:func:`_prepare`), so that the task ends, and the worker counts as ready, at once."""
     from hapsplan.report.style import laid_out, render_figure
 
     fig = _figure(stem)
@@ -174,7 +229,144 @@ def _render_early(stem: str, formats: Sequence[str]) -> dict[str, bytes]:
         out = {"png": render_figure(fig, "png")}
         for fmt in formats:
             out.setdefault(fmt, render_figure(fig, fmt))
-    return out
+    if _STATE.pop("helper_wanted", False):
+        _fork_helper()
+        # the ray casting the worker's own figures start with, done while it waits for the
+        # result (in a thread: this task ends now, so the run sees the worker ready)
+        prepare = threading.Thread(
+            target=_prepare, args=(_scenario(),), name="hapsplan-figure-prepare", daemon=True
+        )
+        prepare.start()
+        _STATE["prepare"] = prepare
+    return Early(out, _STATE.get("helper_pid"))
+
+
+def _prepare(scenario: Any) -> None:
+    """Compute the scenario's satellite-only bound (its first use joins this thread; an
+    error is left for that use to raise)."""
+    with contextlib.suppress(Exception):  # raised again where a figure needs the bound
+        _ = scenario.satellite_only_crlb_m
+
+
+def _native_threads() -> int:
+    """Threads of this process, native ones included (Linux; elsewhere Python's own)."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
+def _fork_helper() -> None:
+    """Fork this worker's helper (:func:`_helper_loop`), a copy of the worker with its
+    imports, scenario and the fonts of its first figure, in about a millisecond: on Linux,
+    and only while this process runs one thread (before the ray casting starts Embree's;
+    its BLAS has none, :data:`_ONE_THREAD`), so that nothing a fork breaks is copied. The
+    helper is kept as ``_STATE["helper"]``, the worker's end of a pipe to it (the helper
+    ends when that end closes, that is, when the worker ends, however it ends), and its
+    process id as ``_STATE["helper_pid"]``."""
+    if not sys.platform.startswith("linux") or _native_threads() != 1:
+        return
+    from multiprocessing.connection import Pipe
+
+    worker_end, helper_end = Pipe()
+    pid = os.fork()
+    if pid == 0:  # the helper
+        worker_end.close()
+        _helper_loop(helper_end)
+    helper_end.close()
+    _STATE["helper"] = worker_end
+    _STATE["helper_pid"] = pid
+
+
+def _helper_loop(conn: Any) -> None:
+    """The helper's life: draw each figure its worker sends (:func:`_render`'s arguments)
+    and send back ``(True, result)`` or ``(False, exception)``, until the worker's end of
+    the pipe closes. It leaves by ``os._exit``: the worker's objects it holds a copy of
+    (its pool's queues, the scenario) are the worker's to close."""
+    code = 0
+    try:
+        while True:
+            try:
+                task = conn.recv()
+            except EOFError:  # the worker has ended
+                break
+            try:
+                reply = (True, _render(*task))
+            except Exception as exc:  # noqa: BLE001 - sent to the worker, which raises it
+                reply = (False, exc)
+            try:
+                conn.send(reply)
+            except (OSError, EOFError):  # the worker has ended
+                break
+            except Exception:  # an exception that does not pickle: its text, then
+                conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+    except BaseException:  # noqa: BLE001 - nothing to report to: the exit code says it
+        code = 1
+    finally:
+        os._exit(code)
+
+
+def _render_many(
+    run_dir: str, stems: Sequence[str], formats: Sequence[str], write: bool
+) -> dict[str, tuple[list[str], bytes]]:
+    """Draw the figures ``stems`` from the run folder (:func:`_render`), in two lanes when
+    this worker has its helper: the worker takes them from the front, the helper (served
+    by a thread here) from the back, skipping those that cast rays
+    (:data:`RAY_CASTING_FIGURES`: they are the worker's own). A helper that has ended
+    leaves its figure to the worker; one that fails stops the batch with its error."""
+    left = list(stems)
+    done: dict[str, tuple[list[str], bytes]] = {}
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+
+    def take(helper: bool) -> str | None:
+        with lock:
+            if errors:
+                return None
+            picks = [s for s in left if s not in RAY_CASTING_FIGURES] if helper else left
+            if not picks:
+                return None
+            stem = picks[-1] if helper else picks[0]
+            left.remove(stem)
+            return stem
+
+    def helper_lane(conn: Any) -> None:
+        while (stem := take(helper=True)) is not None:
+            try:
+                conn.send((run_dir, stem, formats, write))
+                ok, value = conn.recv()
+            except (OSError, EOFError):  # the helper has ended: the worker draws the rest
+                _STATE.pop("helper", None)
+                _STATE.pop("helper_pid", None)
+                with lock:
+                    left.append(stem)
+                return
+            if not ok:
+                with lock:
+                    errors.append(value)
+                return
+            done[stem] = value
+
+    conn = _STATE.get("helper")
+    lane = None
+    if conn is not None and len(left) > 1:
+        lane = threading.Thread(target=helper_lane, args=(conn,), name="hapsplan-figure-helper")
+        lane.start()
+    try:
+        while (stem := take(helper=False)) is not None:
+            done[stem] = _render(run_dir, stem, formats, write)
+    except BaseException as exc:
+        with lock:
+            errors.append(exc)
+        raise
+    finally:
+        if lane is not None:
+            lane.join()
+    while (stem := take(helper=False)) is not None:  # left by a helper that ended
+        done[stem] = _render(run_dir, stem, formats, write)
+    if errors:
+        raise errors[0]
+    return {stem: done[stem] for stem in stems}
 
 
 def _render(
@@ -198,7 +390,7 @@ def _write_early(
     from hapsplan.rundir import atomic_write_bytes
 
     try:
-        rendered = early.result()
+        rendered = early.result().figure
         paths = []
         for fmt in formats if write else ():
             path = stem.with_name(f"{stem.name}.{fmt}")
@@ -223,15 +415,27 @@ class FigureWorkers:
         The run's configuration, from which the workers build their scenario (so that they
         can start before the run's own scenario is built); default: the run folder's
         ``config.toml``, which must then exist when the pool starts.
+    helper : bool, optional
+        Whether a single worker forks a helper once warm (:func:`_fork_helper`), so that
+        it draws the run's figures in two processes, the run's own drawing none
+        (:class:`FigureShare`); default: yes, for one worker. Several workers have none.
     """
 
-    def __init__(self, run_dir: Path | None, n_workers: int, config: Any = None) -> None:
+    def __init__(
+        self,
+        run_dir: Path | None,
+        n_workers: int,
+        config: Any = None,
+        helper: bool | None = None,
+    ) -> None:
         # chosen first: the imports below must not decide it (rundir imports numpy)
         method = start_method()
         context = multiprocessing.get_context(method)
         #: the run folder the figures are drawn from and written to
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.n_workers = int(n_workers)
+        #: whether the worker forks a helper (a single worker only)
+        self.helper = self.n_workers == 1 and (helper is None or bool(helper))
         if config is None:
             from hapsplan.config import load_config
             from hapsplan.rundir import CONFIG
@@ -254,6 +458,7 @@ class FigureWorkers:
                 self.nice,
                 self._warm,
                 config,
+                self.helper,
             ),
         )
         self._early: dict[str, Future] = {}
@@ -369,6 +574,10 @@ class FigureShare:
     while it is not (it joins in when it is). An early figure (:data:`EARLY_FIGURES`) is
     the worker's once drawn, else the run's process's.
 
+    A worker with its helper (:class:`FigureWorkers`' ``helper``) draws in two processes:
+    once ready, it takes every figure left in one task (:func:`_render_many`), so that the
+    run's process draws none (and needs no matplotlib) unless it started one before.
+
     Parameters
     ----------
     workers : FigureWorkers
@@ -398,6 +607,8 @@ class FigureShare:
         self._theirs: dict[str, Future] = {}  # stem -> future of (paths, png), the workers'
         early_ok = set(self._formats) <= set(workers.early_formats)
         self._early = {s: f for s, f in workers._early.items() if s in self._left and early_ok}
+        #: set once the first worker has taken its figures, or never will
+        self._first_ready = threading.Event()
         # one chain of figures per worker, each started once a worker is ready: the early
         # figure's future (done after the first worker's start-up) and the others' start-ups
         triggers = list(workers._early.values())[:1] + list(workers._started)
@@ -405,8 +616,17 @@ class FigureShare:
             trigger.add_done_callback(self._ready)
 
     def _ready(self, trigger: Future) -> None:
+        try:
+            self._start_chain(trigger)
+        finally:
+            if trigger is next(iter(self._workers._early.values()), None):
+                self._first_ready.set()
+
+    def _start_chain(self, trigger: Future) -> None:
         if trigger.cancelled() or trigger.exception() is not None:
             return  # that worker never became ready (stopped, or broken): no chain
+        ready = trigger.result()
+        lanes = ready.lanes if isinstance(ready, Early) else 1
         with self._lock:
             for stem, early in self._early.items():
                 if early is trigger and stem in self._left:  # the worker's own early figure
@@ -414,7 +634,30 @@ class FigureShare:
                     done = self._theirs[stem] = Future()
                     self._workers._claimed.append(done)
                     _write_early(early, self._folder / stem, self._formats, self._write, done)
-        self._next()
+        if lanes > 1:
+            self._claim_rest()
+        else:
+            self._next()
+
+    def _claim_rest(self) -> None:
+        """Give a worker with its helper every figure left, in one task (a done-callback:
+        never raises)."""
+        with self._lock:
+            stems = [s for s in self._left if s not in self._early]
+            if not stems:
+                return
+            try:
+                batch = self._workers._pool.submit(
+                    _render_many, str(self._folder), stems, self._formats, self._write
+                )
+            except RuntimeError:  # the pool is shut down: the caller draws them
+                return
+            futures = {stem: Future() for stem in stems}
+            for stem, future in futures.items():
+                self._left.remove(stem)
+                self._theirs[stem] = future
+                self._workers._claimed.append(future)
+        batch.add_done_callback(lambda batch: _split(batch, futures))
 
     def _next(self, previous: Future | None = None) -> None:
         """Give the worker that finished ``previous`` the next figure from the front (a
@@ -439,7 +682,14 @@ class FigureShare:
 
     def take(self) -> str | None:
         """The next figure for the calling process to draw (from the back), or ``None``
-        when every figure is taken."""
+        when every figure is taken.
+
+        With a worker that forks a helper and has its imports, the first call waits (up to
+        :data:`HELPER_WAIT_S`) for it to take the figures: drawing one here would cost this
+        process matplotlib's import, more than the worker needs to be ready.
+        """
+        if self._workers.helper and self._workers.ready():
+            self._first_ready.wait(HELPER_WAIT_S)
         with self._lock:
             return self._left.pop() if self._left else None
 
@@ -448,6 +698,21 @@ class FigureShare:
         with self._lock:
             theirs = dict(self._theirs)
         return {stem: future.result() for stem, future in theirs.items()}
+
+
+def _split(batch: Future, futures: dict[str, Future]) -> None:
+    """Hand a batch's results (stem -> result) to each stem's future, or its error to all
+    (a done-callback: never raises)."""
+    if batch.cancelled():
+        for future in futures.values():
+            future.cancel()
+        return
+    error = batch.exception()
+    for stem, future in futures.items():
+        if error is not None:
+            future.set_exception(error)
+        else:
+            future.set_result(batch.result()[stem])
 
 
 def start_figure_workers(
