@@ -310,11 +310,13 @@ def run_experiment(
         atomic_write_text(run_dir / SUMMARY, summary_json_text(summary))
         if on_summary is not None:
             on_summary(summary)  # the answer first; the files below only draw and export it
-        # the output modules (the report's libraries; shapely and simplekml) are imported
-        # once the answer is written, and the report's only when it is drawn
-        from hapsplan import export
 
+        # the output modules (the report's libraries; shapely and simplekml) are imported
+        # once the answer is written, the report's only when it is drawn, and the plan
+        # files' once the figures are under way
         def plan_files() -> None:
+            from hapsplan import export
+
             export.write_plan_files(run_dir, export.plan_from_scenario(scenario, summary))
 
         if config.output.figures or config.output.report:
