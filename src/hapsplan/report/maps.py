@@ -123,28 +123,31 @@ def _footprints(
     cmap: Any = None,
     norm: Any = None,
 ):
-    """Draw the footprints that meet the view; return the collection (or ``None``)."""
+    """Draw the footprints that meet the view; return the collection (or ``None``).
+
+    One collection of their paths (no patch artist per footprint: a map draws hundreds).
+    """
     import shapely
-    from matplotlib.collections import PatchCollection
-    from matplotlib.patches import PathPatch
+    from matplotlib.collections import PathCollection
 
     x0, x1, y0, y1 = view
     window = shapely.box(x0, y0, x1, y1)
-    patches, heights = [], []
-    for poly, h in zip(city.footprints_enu_m, city.heights_m, strict=True):
-        if not poly.intersects(window):
-            continue
-        path = _polygon_path(poly)
+    polygons = np.empty(len(city.footprints_enu_m), dtype=object)
+    polygons[:] = list(city.footprints_enu_m)
+    in_view = shapely.intersects(polygons, window)
+    paths, heights = [], []
+    for poly, h, seen in zip(polygons, city.heights_m, in_view, strict=True):
+        path = _polygon_path(poly) if seen else None
         if path is not None:
-            patches.append(PathPatch(path))
+            paths.append(path)
             heights.append(h)
-    if not patches:
+    if not paths:
         return None
     if by_height:
-        coll = PatchCollection(patches, cmap=cmap, norm=norm, edgecolor="#404040", linewidth=0.2)
+        coll = PathCollection(paths, cmap=cmap, norm=norm, edgecolor="#404040", linewidth=0.2)
         coll.set_array(np.asarray(heights))
     else:
-        coll = PatchCollection(patches, facecolor="#d9d9d9", edgecolor="#9a9a9a", linewidth=0.25)
+        coll = PathCollection(paths, facecolor="#d9d9d9", edgecolor="#9a9a9a", linewidth=0.25)
     coll.set_zorder(1)
     ax.add_collection(coll)
     return coll
@@ -461,7 +464,7 @@ def fig_haps_plan(
     """
     from matplotlib import patheffects
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch, Polygon
 
     region = scenario.region
     haps = haps_lla_array(haps_lla)
@@ -474,8 +477,10 @@ def fig_haps_plan(
         fig = new_figure(width_in, 1.12 * width_in)
         ax = fig.add_subplot()
         band = np.concatenate([hi[:, :2], lo[::-1, :2]])
-        ax.fill(band[:, 0], band[:, 1], facecolor="#deebf7", edgecolor="none", zorder=0)
-        ax.fill(lo[:, 0], lo[:, 1], facecolor="#9ecae1", edgecolor="none", zorder=0)
+        # added as artists, not by ax.fill: the limits are set below, and fill's update of
+        # the data limits walks their edges one at a time in Python
+        for ring, colour in ((band, "#deebf7"), (lo[:, :2], "#9ecae1")):
+            ax.add_artist(Polygon(ring, closed=True, facecolor=colour, edgecolor="none", zorder=0))
         ax.plot(hi[:, 0], hi[:, 1], color="#3182bd", lw=0.6)
         ax.plot(lo[:, 0], lo[:, 1], color="#3182bd", lw=0.6, ls="--")
         # city extent: the model's bounding box, mapped into the region frame
