@@ -26,6 +26,7 @@ share of the optimisation.
 from __future__ import annotations
 
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -59,6 +60,10 @@ _WITH_WORKERS = (
     "from hapsplan.cli import main; raise SystemExit(main(sys.argv[1:]))"
 )
 
+
+#: Rounds of the alternating runs (every variant once per round); the table gives the round
+#: with the shortest wall time of each variant, and the spread of outputs / optimisation.
+ROUNDS = 5
 
 #: Bytecode cache of the children (``_util.child_env``), set by :func:`run` for its duration.
 _PYCACHE: str | None = None
@@ -206,7 +211,7 @@ def startup_time(env: dict | None = None, repeat: int = 5) -> float:
 def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
     from bench_plain_pymoo import before_env
 
-    repeat = 1 if quick else 3
+    repeat = 1 if quick else ROUNDS
     before = before_env()
     variants = [
         (False, None, False, False),
@@ -217,6 +222,7 @@ def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
     if before:
         variants += [(False, before, False, False), (True, before, False, False)]
     best: dict[int, dict] = {}
+    ratios: dict[int, list[float]] = {}  # outputs / optimisation of every round
     global _PYCACHE
     with tempfile.TemporaryDirectory(prefix="hapsplan-bench-pycache-") as cache:
         _PYCACHE = cache
@@ -226,9 +232,15 @@ def run(quick: bool = False) -> tuple[list[dict], list[dict], float]:
             for _ in range(repeat):  # alternating: every variant once per round, best of rounds
                 for k, (figures, env, workers, pdf) in enumerate(variants):
                     r = one_run(figures, env=env, workers=workers, pdf=pdf)
+                    ratios.setdefault(k, []).append(r["outputs_over_optimisation"])
                     if k not in best or r["wall_s"] < best[k]["wall_s"]:
                         best[k] = r
             rows = [best[k] for k in range(len(variants))]
+            for k, r in enumerate(rows):  # the spread over the rounds, beside the best one
+                r["rounds"] = len(ratios[k])
+                r["outputs_over_optimisation_median"] = statistics.median(ratios[k])
+                r["outputs_over_optimisation_min"] = min(ratios[k])
+                r["outputs_over_optimisation_max"] = max(ratios[k])
             for r, (_, env, _, _) in zip(rows, variants, strict=True):
                 r["startup_cli_s"] = startup_time(env)
         finally:

@@ -164,7 +164,14 @@ def summary_rows(results: dict) -> list[dict]:
                 rows.append(
                     {
                         "benchmark": f"outputs / optimisation, {which}",
-                        "hapsplan": f"{r['outputs_s']:.2f} s / {r['optimisation_s']:.2f} s",
+                        "hapsplan": f"{r['outputs_s']:.2f} s / {r['optimisation_s']:.2f} s"
+                        + (
+                            f"; median {r['outputs_over_optimisation_median']:.2f} of "
+                            f"{r['rounds']} rounds ({r['outputs_over_optimisation_min']:.2f}-"
+                            f"{r['outputs_over_optimisation_max']:.2f})"
+                            if r.get("rounds", 1) > 1
+                            else ""
+                        ),
                         "baseline": "",
                         "ratio": fmt(r["outputs_over_optimisation"]),
                         "goal": "<= 1",
