@@ -217,3 +217,32 @@ def test_a_worker_and_its_helper_draw_a_run_as_one_process_does(run, tmp_path):
         pair = (tmp_path / "pair" / name).read_bytes()
         assert pair == (tmp_path / "one" / name).read_bytes(), name
     assert not list(Path(tmp_path / "pair").glob(".*.tmp"))
+
+
+def test_the_run_waits_once_for_a_warm_worker_that_does_not_take_the_figures(monkeypatch, tmp_path):
+    """A worker that has its imports but never becomes ready (stopped, say) is waited for
+    once, :data:`HELPER_WAIT_S`; then the run's process draws every figure, from the back."""
+    from concurrent.futures import Future
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(workers, "HELPER_WAIT_S", 0.3)
+    never = Future()
+    pool = SimpleNamespace(
+        helper=True,
+        ready=lambda timeout=0.0: True,
+        n_workers=1,
+        early_formats=("png",),
+        _early={"fig_receivers_map": never},
+        _started=[],
+        _claimed=[],
+        _folder=lambda: str(tmp_path),
+    )
+    share = workers.FigureShare(pool, ["fig_receivers_map", *STEMS], ("png",), True)
+    t0 = time.perf_counter()
+    mine = []
+    while (stem := share.take()) is not None:
+        mine.append(stem)
+    waited = time.perf_counter() - t0
+    assert mine == share.order[::-1]
+    assert 0.3 <= waited < 0.9  # one wait, not one a figure
+    assert share.wait() == {}

@@ -609,6 +609,7 @@ class FigureShare:
         self._early = {s: f for s, f in workers._early.items() if s in self._left and early_ok}
         #: set once the first worker has taken its figures, or never will
         self._first_ready = threading.Event()
+        self._waited = False  # take() waits for it once at most
         # one chain of figures per worker, each started once a worker is ready: the early
         # figure's future (done after the first worker's start-up) and the others' start-ups
         triggers = list(workers._early.values())[:1] + list(workers._started)
@@ -685,10 +686,11 @@ class FigureShare:
         when every figure is taken.
 
         With a worker that forks a helper and has its imports, the first call waits (up to
-        :data:`HELPER_WAIT_S`) for it to take the figures: drawing one here would cost this
-        process matplotlib's import, more than the worker needs to be ready.
+        :data:`HELPER_WAIT_S`, once) for it to take the figures: drawing one here would cost
+        this process matplotlib's import, more than the worker needs to be ready.
         """
-        if self._workers.helper and self._workers.ready():
+        if not self._waited and self._workers.helper and self._workers.ready():
+            self._waited = True
             self._first_ready.wait(HELPER_WAIT_S)
         with self._lock:
             return self._left.pop() if self._left else None
