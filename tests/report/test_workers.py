@@ -9,6 +9,8 @@ worker and its helper in a fresh interpreter.
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -246,3 +248,50 @@ def test_the_run_waits_once_for_a_warm_worker_that_does_not_take_the_figures(mon
     assert mine == share.order[::-1]
     assert 0.3 <= waited < 0.9  # one wait, not one a figure
     assert share.wait() == {}
+
+
+_KILLED = """
+import os, signal, sys
+from pathlib import Path
+import hapsplan.report.workers as w
+
+pool = w.FigureWorkers(Path(sys.argv[1]), 1, helper=sys.argv[2] == "helper")
+early = pool._early["fig_receivers_map"].result(timeout=300)
+print(*pool._pool._processes, early.helper_pid or "", flush=True)
+os.kill(os.getpid(), signal.SIGKILL)  # as a run killed from outside: no clean-up at all
+"""
+
+
+def _ended(pid: int) -> bool:
+    """Whether process ``pid`` has ended (gone, or a zombie waiting to be reaped)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except OSError:
+        return True
+
+
+@linux_only
+@pytest.mark.parametrize("helper", ["helper", "no helper"])
+def test_the_workers_end_when_the_run_is_killed(run, tmp_path, helper):
+    """A run killed by SIGKILL tells its pool nothing: its worker (and the worker's helper)
+    notice that their parent has gone and end, rather than wait for tasks for ever."""
+    (tmp_path / "config.toml").write_bytes((run.dir / "config.toml").read_bytes())
+    out = tmp_path / "pids.txt"
+    with out.open("w") as stdout:  # a file: workers left behind would hold a pipe open
+        code = subprocess.run(
+            [sys.executable, "-c", _KILLED, str(tmp_path), helper],
+            stdout=stdout,
+            stderr=subprocess.DEVNULL,
+            timeout=600,
+        ).returncode
+    assert code == -9
+    pids = [int(p) for p in out.read_text().split()]
+    assert len(pids) == (2 if helper == "helper" else 1)
+    deadline = time.monotonic() + 30
+    while not all(_ended(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in pids if not _ended(p)]
+    for pid in left:  # not to leave them to the next tests
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"left behind: {left}"

@@ -47,6 +47,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
@@ -78,6 +79,9 @@ MANY_CPUS = 4
 
 #: CPU priority of the workers (``os.nice`` increment): the lowest.
 WORKER_NICE = 19
+
+#: How often a worker checks that the process that started it is still there [s].
+PARENT_POLL_S = 0.5
 
 #: Longest the run's process waits [s] for a worker with a helper that has its imports to
 #: take the figures (its scenario and first figure take about 0.4 s on an idle CPU), before
@@ -151,6 +155,9 @@ def _warm_up(
     reports the interruption in one line, as it does without workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _STATE["parent_pid"] = os.getppid()
+    if not helper:  # else once the helper is forked (a fork needs this process's one thread)
+        _watch_parent()
     if hasattr(os, "nice") and os.nice(0) < nice:  # on Linux it was started at that priority
         os.nice(nice - os.nice(0))
     if "numpy" not in sys.modules:  # read by BLAS when numpy loads it
@@ -224,21 +231,42 @@ def _render_early(stem: str, formats: Sequence[str]) -> Early:
     (:func:`_prepare`), so that the task ends, and the worker counts as ready, at once."""
     from hapsplan.report.style import laid_out, render_figure
 
-    fig = _figure(stem)
-    with laid_out(fig):
-        out = {"png": render_figure(fig, "png")}
-        for fmt in formats:
-            out.setdefault(fmt, render_figure(fig, fmt))
-    if _STATE.pop("helper_wanted", False):
-        _fork_helper()
-        # the ray casting the worker's own figures start with, done while it waits for the
-        # result (in a thread: this task ends now, so the run sees the worker ready)
-        prepare = threading.Thread(
-            target=_prepare, args=(_scenario(),), name="hapsplan-figure-prepare", daemon=True
-        )
-        prepare.start()
-        _STATE["prepare"] = prepare
+    try:
+        fig = _figure(stem)
+        with laid_out(fig):
+            out = {"png": render_figure(fig, "png")}
+            for fmt in formats:
+                out.setdefault(fmt, render_figure(fig, fmt))
+        if _STATE.pop("helper_wanted", False):
+            _fork_helper()
+            # the ray casting the worker's own figures start with, done while it waits for
+            # the result (in a thread: this task ends now, so the run sees the worker ready)
+            prepare = threading.Thread(
+                target=_prepare, args=(_scenario(),), name="hapsplan-figure-prepare", daemon=True
+            )
+            prepare.start()
+            _STATE["prepare"] = prepare
+    finally:
+        _watch_parent()
     return Early(out, _STATE.get("helper_pid"))
+
+
+def _watch_parent() -> None:
+    """End this worker once the process that started it has ended (a run killed by
+    SIGKILL, say: nothing tells its pool's workers, which would wait for tasks forever).
+    A daemon thread checks the parent's process id every :data:`PARENT_POLL_S`; the
+    worker's helper then ends as well, its pipe to the worker closed. Started once."""
+    if _STATE.get("watching"):
+        return
+    _STATE["watching"] = True
+    parent = _STATE.get("parent_pid", os.getppid())
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="hapsplan-figure-watch", daemon=True).start()
 
 
 def _prepare(scenario: Any) -> None:
