@@ -34,8 +34,10 @@ its BLAS is limited to one (:data:`_ONE_THREAD`), and the ray casting, whose eng
 threads of its own, begins only after the fork, in the worker. Once ready, the worker takes
 every figure left in one task and shares it with its helper: the worker draws those that
 cast rays (:data:`RAY_CASTING_FIGURES`), the helper the others, so that the figures are
-drawn on two CPUs while the run's process writes the 3D view and the plan files and never
-imports matplotlib.
+drawn on two CPUs while the run's process writes the 3D view and the plan files, and needs
+no matplotlib (it waits, up to :data:`HELPER_WAIT_S`, for a worker that has its imports).
+A worker ends once the process that started it has (:func:`_watch_parent`), its helper
+with it.
 """
 
 from __future__ import annotations
@@ -96,9 +98,10 @@ EARLY_FIGURES = ("fig_receivers_map",)
 #: worker itself, never by its helper (:func:`_fork_helper`).
 RAY_CASTING_FIGURES = frozenset({"fig_crlb_maps", "fig_skyplot"})
 
-#: A worker's BLAS threads: one. It multiplies nothing larger than the receivers' 4 x 4
-#: Fisher matrices (below any BLAS's threading size, so its numbers are those of any
-#: thread count), and a process of one thread can fork its helper.
+#: A worker's BLAS threads: one. Its linear algebra (the satellite-only bound, one plan's
+#: links) is small and runs at the lowest priority anyway, and a process of one thread can
+#: fork its helper. Its figures are those one process draws with BLAS's own threads
+#: (``tests/report/test_workers.py``).
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 #: Per worker process: the run folder and its scenario, rebuilt on first need.
