@@ -3,7 +3,8 @@
 The sharing between the run's process and its workers is tested with the run outputs
 (``test_outputs.py``); here, the helper: which figures each lane takes, what happens when
 the helper ends or fails, when it may be forked, and a whole run's figures drawn by a
-worker and its helper in a fresh interpreter.
+worker and its helper in a fresh interpreter; then how long the run waits for a warm
+worker, and that the workers end when their run is killed.
 """
 
 from __future__ import annotations
