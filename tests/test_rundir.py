@@ -138,3 +138,13 @@ def test_read_history_of_a_file_and_of_an_empty_one(tmp_path):
     rundir.atomic_write_text(path, rundir.history_csv_text([], 1))
     with pytest.raises(ValueError, match="no generations"):
         rundir.read_history(path)
+
+
+def test_a_finished_run_needs_its_summary_and_its_configuration(tmp_path):
+    with pytest.raises(ValueError, match=r"has no summary\.json and no config\.toml"):
+        rundir.finished_run(tmp_path)
+    (tmp_path / rundir.CONFIG).write_text("", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"finished hapsplan run: it has no summary\.json \("):
+        rundir.finished_run(str(tmp_path))
+    (tmp_path / rundir.SUMMARY).write_text("{}", encoding="utf-8")
+    assert rundir.finished_run(str(tmp_path)) == tmp_path

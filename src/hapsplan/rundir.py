@@ -63,6 +63,7 @@ __all__ = [
     "remove_stale_temporaries",
     "json_ready",
     "summary_json_text",
+    "finished_run",
     "read_summary",
     "summary_float",
     "history_csv_text",
@@ -204,6 +205,25 @@ def json_ready(value: Any) -> Any:
 def summary_json_text(summary: Any) -> str:
     """The text of ``summary.json``: :func:`json_ready`, indented by two, newline-terminated."""
     return json.dumps(json_ready(summary), indent=2) + "\n"
+
+
+def finished_run(run_dir: str | Path) -> Path:
+    """``run_dir`` as a Path, once it holds the ``summary.json`` and ``config.toml`` of a
+    finished run (what ``hapsplan report``, ``export`` and ``simulate`` read).
+
+    Raises
+    ------
+    ValueError
+        Naming the files the folder lacks.
+    """
+    run_dir = Path(run_dir)
+    missing = [n for n in (SUMMARY, CONFIG) if not (run_dir / n).is_file()]
+    if missing:
+        raise ValueError(
+            f"{run_dir} is not a finished hapsplan run: it has no {' and no '.join(missing)} "
+            "(run 'hapsplan run --out DIR' first)"
+        )
+    return run_dir
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:

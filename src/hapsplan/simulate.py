@@ -286,12 +286,7 @@ def simulate_run(
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir} is not a folder (give the folder of a 'hapsplan run')")
-    missing = [n for n in (rundir.SUMMARY, rundir.CONFIG) if not (run_dir / n).is_file()]
-    if missing:
-        raise ValueError(
-            f"{run_dir} is not a finished hapsplan run: it has no {' and no '.join(missing)} "
-            "(run 'hapsplan run --out DIR' first)"
-        )
+    rundir.finished_run(run_dir)
     summary = rundir.read_summary(run_dir / rundir.SUMMARY)
     scenario = Scenario.from_config(load_config(run_dir / rundir.CONFIG))
     configurations = [(0, np.zeros((0, 3)))]

@@ -160,13 +160,7 @@ def plan_from_run(run_dir: str | Path) -> Plan:
     from hapsplan.config import load_config
     from hapsplan.scenario import Scenario
 
-    run_dir = Path(run_dir)
-    missing = [n for n in (rundir.SUMMARY, rundir.CONFIG) if not (run_dir / n).is_file()]
-    if missing:
-        raise ValueError(
-            f"{run_dir} is not a finished hapsplan run: it has no {' and no '.join(missing)} "
-            "(run 'hapsplan run --out DIR' first)"
-        )
+    run_dir = rundir.finished_run(run_dir)
     try:
         summary = rundir.read_summary(run_dir / rundir.SUMMARY)
         settings = summary["settings"]
